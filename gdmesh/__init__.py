@@ -1,0 +1,9 @@
+"""gdmesh: conforming curved meshes of particle composites from the exact
+generalized Delaunay partition (Peterseim 2010)."""
+
+from importlib.metadata import PackageNotFoundError, version
+
+try:
+    __version__ = version("gdmesh")
+except PackageNotFoundError:  # running from a source tree that is not installed
+    __version__ = "0.0.0"

@@ -1,0 +1,3 @@
+from gdmesh.cli import main
+
+main()

@@ -1,0 +1,56 @@
+"""The gdmesh command line: one click group, one module per subcommand."""
+
+from __future__ import annotations
+
+import logging
+import sys
+
+import click
+
+from gdmesh import __version__
+from gdmesh.errors import GdmeshError
+
+log = logging.getLogger("gdmesh")
+
+
+class GdmeshGroup(click.Group):
+    """Turns GdmeshError into one line on stderr and its exit code (no traceback)."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except GdmeshError as exc:
+            click.echo(f"gdmesh: error: {exc}", err=True)
+            ctx.exit(exc.exit_code)
+
+
+@click.group(cls=GdmeshGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, "--version", prog_name="gdmesh")
+@click.option("-v", "--verbose", count=True, help="More messages on stderr (-vv for debug).")
+@click.option("-q", "--quiet", count=True, help="Fewer messages on stderr (errors only).")
+def cli(verbose: int, quiet: int):
+    """Conforming curved meshes of particle composites, from the exact
+    generalized Delaunay partition of the inclusions.
+
+    Exit codes: 0 success, 1 the result failed its certificate, 2 bad input.
+    """
+    level = logging.WARNING - 10 * verbose + 10 * quiet
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("gdmesh: %(message)s"))
+    log.handlers[:] = [handler]
+    log.setLevel(max(logging.DEBUG, min(level, logging.ERROR)))
+    log.propagate = False
+
+
+def _register():
+    from gdmesh.cli import generate, info
+
+    for module in (info, generate):
+        cli.add_command(module.command)
+
+
+_register()
+
+
+def main():
+    cli(prog_name="gdmesh")

@@ -1,0 +1,48 @@
+"""Options shared by the subcommands, defined once."""
+
+from __future__ import annotations
+
+import logging
+
+import click
+
+from gdmesh.errors import InputError
+from gdmesh.inclusions import read_inclusions, validate
+from gdmesh.inclusions.readers import parse_box
+
+log = logging.getLogger("gdmesh")
+
+
+def _box_callback(ctx, param, value):
+    if value is None:
+        return None
+    try:
+        return parse_box(value, "--box")
+    except InputError as exc:
+        raise click.BadParameter(str(exc).split(": ", 1)[-1]) from None
+
+
+input_argument = click.argument("input", metavar="INPUT", type=str)
+input_format_option = click.option("--input-format", type=click.Choice(["csv", "json"]), default=None,
+                                   help="Input format (default: from the suffix; stdin: sniffed).")
+box_option = click.option("--box", metavar="X0,Y0,X1,Y1", callback=_box_callback, default=None,
+                          help="Box domain (overrides the file's). Without a box: the convex hull.")
+
+
+def output_option(help_text: str, required: bool = True):
+    return click.option("-o", "--output", metavar="OUT", required=required, help=help_text + " '-' for stdout.")
+
+
+def load_inclusions(path: str, box=None, fmt=None):
+    """Read and validate; INPUT '-' is stdin. Reports touching pairs on stderr."""
+    inc = read_inclusions(path, fmt)
+    if box is not None:
+        inc = inc.with_box(box)
+    check = validate(inc, box_where="--box" if box is not None else None)
+    if len(check.touching_pairs):
+        log.info("%d touching pair(s) (gap within tolerance), e.g. %s", len(check.touching_pairs),
+                 ", ".join(f"{i}-{j}" for i, j in check.touching_pairs[:5].tolist()))
+    if len(check.touching_box):
+        log.info("%d inclusion(s) touch the box", len(check.touching_box))
+    log.debug("read %d inclusions from %s", len(inc), inc.source)
+    return inc, check

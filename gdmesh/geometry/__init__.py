@@ -1,0 +1,1 @@
+"""Site geometry: distances, projections, tangent circles, the hull of discs."""

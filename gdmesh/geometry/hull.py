@@ -1,0 +1,113 @@
+"""The convex hull of a union of discs, exactly.
+
+The hull's support function is the upper envelope of h_i(theta) = c_i.u + r_i
+over the directions u(theta); its pieces, in counterclockwise order, are the
+hull arcs. The envelope is walked like a 1D sweep: from the current disc a at
+direction theta, the next disc is the one whose outer common tangent with a
+comes first counterclockwise. Ties (several discs on one tangent line, as in
+a lattice or collinear centres) are taken in order along the line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+TWO_PI = 2 * np.pi
+ANGLE_TOL = 1e-12
+
+
+@dataclass
+class DiscHull:
+    """Hull arcs in counterclockwise order.
+
+    sites (H,)  disc index of each arc (a disc may hold several arcs)
+    theta (H, 2) the arc's start and end direction (radians, end >= start;
+                 zero-length arcs are discs that touch a straight hull side)
+    Between arc k and arc k+1 runs the straight segment of their outer tangent.
+    """
+
+    sites: np.ndarray
+    theta: np.ndarray
+
+    def points(self, centres, radii):
+        """(H, 2, 2): the start and end point of each arc."""
+        c, r = centres[self.sites], radii[self.sites]
+        u = np.stack([np.cos(self.theta), np.sin(self.theta)], axis=-1)
+        return c[:, None, :] + r[:, None, None] * u
+
+    def area(self, centres, radii) -> float:
+        """Exact area, by the boundary integral of (x dy - y dx) / 2."""
+        c, r = centres[self.sites], radii[self.sites]
+        a, b = self.theta[:, 0], self.theta[:, 1]
+        arcs = r * r * (b - a) + r * c[:, 0] * (np.sin(b) - np.sin(a)) - r * c[:, 1] * (np.cos(b) - np.cos(a))
+        p = self.points(centres, radii)
+        start, end = p[:, 0], p[:, 1]
+        nxt = np.roll(start, -1, axis=0)
+        segments = end[:, 0] * nxt[:, 1] - end[:, 1] * nxt[:, 0]
+        return 0.5 * float(arcs.sum() + segments.sum())
+
+
+def hull_candidates(centres, radii) -> np.ndarray:
+    """Discs that can be on the hull: within r_i - r_min of the centres' hull boundary.
+
+    (If disc i is extreme in direction u then c_i.u + r_i >= max_j c_j.u + r_min.)
+    """
+    n = len(radii)
+    if n <= 3:
+        return np.arange(n)
+    try:
+        hull = ConvexHull(centres)
+    except QhullError:  # all centres collinear (or coincident): every disc may count
+        return np.arange(n)
+    normals, offsets = hull.equations[:, :2], -hull.equations[:, 2]
+    slack = radii - radii.min() + 1e-9 * (radii.max() + np.abs(centres).max())
+    keep = np.zeros(n, bool)
+    for start in range(0, n, 1 << 16):  # depth = min over facets of (offset - n.c)
+        part = slice(start, start + (1 << 16))
+        depth = (offsets[None, :] - centres[part] @ normals.T).min(axis=1)
+        keep[part] = depth <= slack[part]
+    return np.flatnonzero(keep)
+
+
+def disc_hull(centres, radii) -> DiscHull:
+    """The hull arcs of the union of the discs (centres (N,2), radii (N,))."""
+    cand = hull_candidates(centres, radii)
+    c, r = centres[cand], radii[cand]
+    m = len(cand)
+    if m == 1:
+        return DiscHull(cand.copy(), np.array([[0.0, TWO_PI]]))
+    # start at direction 0 with the disc that wins just after it
+    h0 = c[:, 0] + r
+    top = np.flatnonzero(h0 >= h0.max() - 1e-12 * (np.abs(h0).max() + 1))
+    a = int(top[np.argmax(c[top, 1])])
+    theta, sites, arcs = 0.0, [], []
+    for _ in range(4 * m + 8):  # each disc holds at most 2m arcs in theory; m+4 is typical
+        d = c - c[a]
+        dist = np.hypot(d[:, 0], d[:, 1])
+        dist[a] = np.inf
+        w = np.arccos(np.clip((r[a] - r) / dist, -1.0, 1.0))
+        cross = np.arctan2(d[:, 1], d[:, 0]) - w  # direction where disc k overtakes a
+        delta = np.mod(cross - theta + ANGLE_TOL, TWO_PI) - ANGLE_TOL
+        delta[a] = np.inf
+        best = delta.min()
+        tied = np.flatnonzero(delta <= best + 1e-10)
+        ahead = dist[tied] * np.sin(w[tied])  # distance along the tangent line
+        k = int(tied[np.argmin(ahead)])
+        end = theta + max(best, 0.0)
+        if end >= TWO_PI:
+            sites.append(a)
+            arcs.append((theta, TWO_PI))
+            break
+        sites.append(a)
+        arcs.append((theta, end))
+        a, theta = k, end
+    else:
+        raise RuntimeError("disc hull walk did not close")
+    sites, arcs = np.array(sites), np.array(arcs)
+    if len(sites) > 1 and sites[0] == sites[-1]:  # the arc through direction 0 was cut in two
+        arcs[0, 0] = arcs[-1, 0] - TWO_PI
+        sites, arcs = sites[:-1], arcs[:-1]
+    return DiscHull(cand[sites], arcs)

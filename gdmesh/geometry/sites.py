@@ -1,0 +1,112 @@
+"""Sites of the partition: the discs, then (box mode) the four box sides.
+
+Every later stage refers to sites by index: 0..N-1 are the input inclusions
+in input order, N..N+3 the box sides bottom, right, top, left (counterclockwise
+around the box). A side is the line n.x = b with n its inward unit normal; for
+points in the box its distance is n.x - b.
+
+Parameter of a site's boundary (used by channel ranges): on a disc, the angle
+s of the point c + r (cos s, sin s); on a side, s = tau.p with tau = n rotated
+by +90 degrees, so s increases counterclockwise around the site, as the angle
+does on a disc.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gdmesh.inclusions.model import Box
+
+SIDE_NAMES = ("bottom", "right", "top", "left")
+
+
+@dataclass
+class Sites:
+    """centres (N,2), radii (N,) of the discs; normals (W,2), offsets (W,) of the sides (W = 0 or 4)."""
+
+    centres: np.ndarray
+    radii: np.ndarray
+    normals: np.ndarray
+    offsets: np.ndarray
+    box: Box | None
+
+    @classmethod
+    def build(cls, centres, radii, box: Box | None) -> "Sites":
+        if box is None:
+            normals, offsets = np.zeros((0, 2)), np.zeros(0)
+        else:
+            normals = np.array([[0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [1.0, 0.0]])
+            offsets = np.array([box.y0, -box.x1, -box.y1, box.x0])
+        return cls(np.asarray(centres, float), np.asarray(radii, float), normals, offsets, box)
+
+    @property
+    def n_discs(self) -> int:
+        return len(self.radii)
+
+    @property
+    def n_sites(self) -> int:
+        return len(self.radii) + len(self.offsets)
+
+    @property
+    def scale(self) -> float:
+        """Size of the input, for absolute tolerances."""
+        lo = (self.centres - self.radii[:, None]).min(axis=0)
+        hi = (self.centres + self.radii[:, None]).max(axis=0)
+        size = float(np.max(hi - lo))
+        if self.box is not None:
+            size = max(size, self.box.size)
+        return size
+
+    def side_segments(self) -> np.ndarray:
+        """(W, 2, 2): each side's end points, counterclockwise around the box."""
+        if self.box is None:
+            return np.zeros((0, 2, 2))
+        b = self.box
+        corners = np.array([[b.x0, b.y0], [b.x1, b.y0], [b.x1, b.y1], [b.x0, b.y1]])
+        return np.stack([corners, np.roll(corners, -1, axis=0)], axis=1)
+
+    def distance(self, x: np.ndarray, site: np.ndarray) -> np.ndarray:
+        """Distance from points x (..., 2) to sites (...) (broadcast)."""
+        site = np.asarray(site)
+        is_disc = site < self.n_discs
+        d = np.empty(np.broadcast_shapes(x.shape[:-1], site.shape))
+        di = np.where(is_disc, site, 0)
+        wi = np.where(is_disc, 0, site - self.n_discs)
+        disc_d = np.linalg.norm(x - self.centres[di], axis=-1) - self.radii[di]
+        if len(self.offsets):
+            wall_d = np.einsum("...k,...k->...", x, self.normals[wi]) - self.offsets[wi]
+            d[...] = np.where(is_disc, disc_d, wall_d)
+        else:
+            d[...] = disc_d
+        return d
+
+    def project(self, x: np.ndarray, site: np.ndarray) -> np.ndarray:
+        """Nearest point of each site to x (x outside the site)."""
+        site = np.asarray(site)
+        is_disc = (site < self.n_discs)[..., None]
+        di = np.where(site < self.n_discs, site, 0)
+        c, r = self.centres[di], self.radii[di]
+        v = x - c
+        norm = np.linalg.norm(v, axis=-1, keepdims=True)
+        disc_p = c + r[..., None] * v / np.where(norm > 0, norm, 1.0)
+        if not len(self.offsets):
+            return disc_p
+        wi = np.where(site < self.n_discs, 0, site - self.n_discs)
+        n, b = self.normals[wi], self.offsets[wi]
+        wall_p = x - (np.einsum("...k,...k->...", x, n) - b)[..., None] * n
+        return np.where(is_disc, disc_p, wall_p)
+
+    def parameter(self, p: np.ndarray, site: np.ndarray) -> np.ndarray:
+        """The boundary parameter s of points p lying on the sites (see module doc)."""
+        site = np.asarray(site)
+        di = np.where(site < self.n_discs, site, 0)
+        v = p - self.centres[di]
+        s = np.arctan2(v[..., 1], v[..., 0])
+        if len(self.offsets):
+            wi = np.where(site < self.n_discs, 0, site - self.n_discs)
+            n = self.normals[wi]
+            tau = np.stack([-n[..., 1], n[..., 0]], axis=-1)
+            s = np.where(site < self.n_discs, s, np.einsum("...k,...k->...", p, tau))
+        return s

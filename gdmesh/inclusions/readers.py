@@ -1,0 +1,243 @@
+"""Readers for inclusion files (CSV and JSON) into one InclusionSet.
+
+Both readers fill the same arrays; the per-shape knowledge lives in SHAPES
+(JSON) and CSV_SHAPES (CSV columns), so a new shape touches only those tables.
+Valid input takes a vectorized fast path; when it fails, a slow line-by-line
+pass finds the exact place to name in the message.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from gdmesh.errors import InputError
+from gdmesh.inclusions.model import DEFAULT_MATERIAL, Box, InclusionSet, material_index
+
+# CSV: the numeric columns of each shape, and the optional ones
+CSV_SHAPES = {"disc": ("x", "y", "r")}
+CSV_OPTIONAL = ("material",)
+
+
+def _disc_from_json(item: dict, where: str):
+    """A JSON disc item -> (centre (2,), radius)."""
+    centre = item.get("center", item.get("centre"))
+    if centre is None:
+        raise InputError(f"{where}: a disc needs \"center\": [x, y]")
+    if "radius" not in item:
+        raise InputError(f"{where}: a disc needs \"radius\"")
+    return _point(centre, f"{where}.center"), _number(item["radius"], f"{where}.radius")
+
+
+# JSON: shape name -> parser of one item
+SHAPES = {"disc": _disc_from_json}
+
+
+def read_inclusions(path: str, fmt: str | None = None) -> InclusionSet:
+    """Read an inclusion file; ``path`` "-" reads standard input.
+
+    The format comes from ``fmt`` ("csv"/"json"), else the suffix, else (stdin)
+    the first character. Raises InputError naming the place of any problem.
+    Validation of the geometry (overlaps, box) is separate: see validate().
+    """
+    if path == "-":
+        source, data = "<stdin>", sys.stdin.buffer.read()
+    else:
+        source = str(path)
+        p = Path(path)
+        if not p.exists():
+            raise InputError(f"{source}: no such file")
+        if p.is_dir():
+            raise InputError(f"{source}: is a directory, not an inclusion file")
+        data = p.read_bytes()
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{source}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
+    if not text.strip():
+        raise InputError(f"{source}: the file is empty")
+    fmt = (fmt or _format_of(source, text)).lower()
+    if fmt == "json":
+        return _read_json(text, source)
+    if fmt == "csv":
+        return _read_csv(text, source)
+    raise InputError(f"{source}: unknown input format {fmt!r} (use .csv or .json)")
+
+
+def _format_of(source: str, text: str) -> str:
+    suffix = Path(source).suffix.lower().lstrip(".")
+    if suffix in ("csv", "json"):
+        return suffix
+    return "json" if text.lstrip().startswith(("{", "[")) else "csv"
+
+
+# ---------------------------------------------------------------- CSV
+
+def _data_lines(text: str):
+    """(line number, fields) of every non-blank, non-comment line."""
+    for number, line in enumerate(text.split("\n"), start=1):
+        body = line.split("#", 1)[0].strip()
+        if body:
+            yield number, [f.strip() for f in body.split(",")]
+
+
+BOX_COMMENT = re.compile(r"^\s*#\s*box\s*:\s*(.*)$", re.IGNORECASE)
+
+
+def _read_csv(text: str, source: str) -> InclusionSet:
+    rows = _data_lines(text)
+    header_line, header = next(rows, (None, None))
+    if header is None:
+        raise InputError(f"{source}: no header row (only comments and blank lines)")
+    box = _csv_box(text, source, header_line)
+    columns = [h.lower() for h in header]
+    shape = next((s for s, cols in CSV_SHAPES.items() if set(cols) <= set(columns)), None)
+    if shape is None:
+        wanted = " or ".join(",".join(c) for c in CSV_SHAPES.values())
+        raise InputError(f"{source}:{header_line}: the header must name the columns {wanted} "
+                         f"(got {','.join(header)})")
+    known = set(CSV_SHAPES[shape]) | set(CSV_OPTIONAL)
+    for name in columns:
+        if name not in known:
+            raise InputError(f"{source}:{header_line}: unknown column {name!r} "
+                             f"(known: {', '.join(sorted(known))})")
+    if len(set(columns)) != len(columns):
+        raise InputError(f"{source}:{header_line}: a column is named twice")
+    numeric = [columns.index(c) for c in CSV_SHAPES[shape]]
+    has_material = "material" in columns
+
+    def locate(i: int) -> str:
+        for k, (number, _) in enumerate(_data_lines(text)):
+            if k == i + 1:  # row 0 is the header
+                return f"{source}:{number}"
+        return f"{source}: row {i + 1}"
+
+    body = "\n".join(text.split("\n")[header_line:])
+    try:
+        with np.errstate(all="ignore"):
+            values = np.loadtxt(io.StringIO(body), delimiter=",", comments="#", usecols=numeric,
+                                ndmin=2, dtype=np.float64, encoding=None)
+            if values.shape[0]:
+                _check_column_count(body, len(columns))
+            names = None
+            if has_material and values.shape[0]:
+                names = np.loadtxt(io.StringIO(body), delimiter=",", comments="#",
+                                   usecols=[columns.index("material")], dtype=str, ndmin=1)
+                names = np.char.strip(names)
+    except (ValueError, IndexError):
+        _locate_csv_error(text, source, columns, numeric)
+        raise  # the slow pass always finds the error; this is only a safety net
+    if values.shape[0] == 0:
+        raise InputError(f"{source}: no inclusions after the header")
+    if names is not None and np.any(names == ""):
+        raise InputError(f"{locate(int(np.flatnonzero(names == '')[0]))}: empty material name")
+    ids_names = material_index(names) if names is not None else ((DEFAULT_MATERIAL,), np.zeros(len(values), np.int32))
+    return InclusionSet(values[:, :2], values[:, 2], ids_names[1], ids_names[0], box, source, locate)
+
+
+def _csv_box(text: str, source: str, header_line: int) -> Box | None:
+    """A comment "# box: x0,y0,x1,y1" before the header gives the domain box."""
+    for number, line in enumerate(text.split("\n")[: header_line - 1], start=1):
+        match = BOX_COMMENT.match(line)
+        if match:
+            return parse_box(match.group(1), f"{source}:{number}")
+    return None
+
+
+def parse_box(text: str, where: str) -> Box:
+    """"X0,Y0,X1,Y1" -> Box (its validity is checked by validate_box)."""
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) != 4:
+        raise InputError(f"{where}: a box is X0,Y0,X1,Y1 (four numbers), got {text!r}")
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise InputError(f"{where}: a box is X0,Y0,X1,Y1 (four numbers), got {text!r}") from None
+    return Box(*values)
+
+
+def _check_column_count(body: str, ncols: int):
+    # np.loadtxt with usecols tolerates extra columns: count the separators too
+    counts = np.array([line.split("#", 1)[0].count(",") for line in body.splitlines()
+                       if line.split("#", 1)[0].strip()])
+    if np.any(counts != ncols - 1):
+        raise ValueError("wrong column count")
+
+
+def _locate_csv_error(text: str, source: str, columns: list[str], numeric: list[int]):
+    rows = _data_lines(text)
+    next(rows)  # header
+    for number, fields in rows:
+        if len(fields) != len(columns):
+            raise InputError(f"{source}:{number}: expected {len(columns)} columns "
+                             f"({','.join(columns)}), found {len(fields)}")
+        for k in numeric:
+            try:
+                float(fields[k])
+            except ValueError:
+                raise InputError(f"{source}:{number}: column {columns[k]!r}: "
+                                 f"{fields[k]!r} is not a number") from None
+
+
+# ---------------------------------------------------------------- JSON
+
+def _read_json(text: str, source: str) -> InclusionSet:
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{source}:{exc.lineno}:{exc.colno}: invalid JSON: {exc.msg}") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("inclusions"), list):
+        raise InputError(f"{source}: expected an object with a list \"inclusions\"")
+    items = doc["inclusions"]
+    if not items:
+        raise InputError(f"{source}: \"inclusions\" is empty")
+    centres = np.empty((len(items), 2))
+    radii = np.empty(len(items))
+    materials = []
+    for k, item in enumerate(items):
+        where = f"{source}: inclusions[{k}]"
+        if not isinstance(item, dict):
+            raise InputError(f"{where}: expected an object, got {type(item).__name__}")
+        shape = item.get("shape", "disc")
+        parse = SHAPES.get(shape) if isinstance(shape, str) else None
+        if parse is None:
+            raise InputError(f"{where}: unknown shape {shape!r} (known: {', '.join(SHAPES)})")
+        centres[k], radii[k] = parse(item, where)
+        material = item.get("material", DEFAULT_MATERIAL)
+        if not isinstance(material, str) or not material:
+            raise InputError(f"{where}.material: expected a non-empty string")
+        materials.append(material)
+    names, ids = material_index(materials)
+    box = None
+    domain = doc.get("domain")
+    if domain is not None:
+        if not isinstance(domain, dict):
+            raise InputError(f"{source}: domain: expected an object like {{\"box\": [[x0, y0], [x1, y1]]}}")
+        if "box" in domain:
+            b = domain["box"]
+            if not (isinstance(b, list) and len(b) == 2):
+                raise InputError(f"{source}: domain.box: expected [[x0, y0], [x1, y1]]")
+            lo, hi = _point(b[0], f"{source}: domain.box[0]"), _point(b[1], f"{source}: domain.box[1]")
+            box = Box(lo[0], lo[1], hi[0], hi[1])
+    return InclusionSet(centres, radii, ids, names, box, source, lambda i: f"{source}: inclusions[{i}]")
+
+
+def _number(value, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(f"{where}: {value!r} is not a number")
+    value = float(value)
+    if not math.isfinite(value):
+        raise InputError(f"{where}: {value} is not a finite number")
+    return value
+
+
+def _point(value, where: str):
+    if not (isinstance(value, list) and len(value) == 2):
+        raise InputError(f"{where}: expected [x, y], got {value!r}")
+    return _number(value[0], f"{where}[0]"), _number(value[1], f"{where}[1]")

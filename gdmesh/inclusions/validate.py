@@ -1,0 +1,116 @@
+"""Geometric validation of an inclusion set: finite values, radii, box, overlaps.
+
+Overlaps are found in O(N log N): discs are bucketed by radius (factor-2
+classes) and each pair of buckets is searched with a KD-tree at the largest
+distance that can still be a contact, so a wide spread of radii does not turn
+the search quadratic.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from gdmesh.errors import InputError
+from gdmesh.inclusions.model import Box, InclusionSet
+
+#: touching is allowed: a gap down to -TOUCH_RTOL * (r_i + r_j) is a contact, not an overlap
+TOUCH_RTOL = 1e-9
+
+
+@dataclass
+class Validation:
+    """What validation found that is worth reporting (not an error)."""
+
+    touching_pairs: np.ndarray  # (M, 2) int, i < j, input indices
+    touching_box: np.ndarray  # (K,) int, discs touching a box side
+
+
+def gap_tolerance(radii_sum, scale):
+    """Gap below which two surfaces count as touching: relative to the radii,
+    plus the round-off of coordinates of size ``scale``."""
+    return TOUCH_RTOL * radii_sum + 16 * np.finfo(float).eps * scale
+
+
+def close_pairs(centres: np.ndarray, radii: np.ndarray, max_gap: float):
+    """All pairs i < j whose surface gap |c_i - c_j| - r_i - r_j <= max_gap.
+
+    Returns (pairs (M, 2) int64, gaps (M,)), pairs sorted lexicographically.
+    Exact (no pair is missed), O(N log N) for bounded radius ratios per bucket.
+    """
+    n = len(radii)
+    if n < 2:
+        return np.empty((0, 2), np.int64), np.empty(0)
+    rmin = radii.min()
+    level = np.floor(np.log2(radii / rmin)).astype(np.int64)
+    levels = np.unique(level)
+    members = [np.flatnonzero(level == lv) for lv in levels]
+    trees = [cKDTree(centres[m]) for m in members]
+    rmax = [radii[m].max() for m in members]
+    found = []
+    for a in range(len(levels)):
+        for b in range(a, len(levels)):
+            reach = max_gap + rmax[a] + rmax[b]
+            if reach <= 0:
+                continue
+            sp = trees[a].sparse_distance_matrix(trees[b], reach, output_type="ndarray")
+            i, j = members[a][sp["i"]], members[b][sp["j"]]
+            keep = i < j if a == b else np.ones(len(i), bool)
+            found.append(np.stack([i[keep], j[keep]], axis=1))
+    pairs = np.concatenate(found) if found else np.empty((0, 2), np.int64)
+    pairs = np.sort(pairs, axis=1)
+    gaps = np.linalg.norm(centres[pairs[:, 0]] - centres[pairs[:, 1]], axis=1) - radii[pairs].sum(axis=1)
+    keep = gaps <= max_gap
+    pairs, gaps = pairs[keep], gaps[keep]
+    order = np.lexsort((pairs[:, 1], pairs[:, 0]))
+    return pairs[order].astype(np.int64), gaps[order]
+
+
+def validate_box(box: Box, where: str) -> None:
+    values = np.array([box.x0, box.y0, box.x1, box.y1])
+    if not np.all(np.isfinite(values)):
+        raise InputError(f"{where}: the box has a value that is not a finite number")
+    if box.x1 <= box.x0:
+        raise InputError(f"{where}: the box needs x1 > x0 (got x0={box.x0:g}, x1={box.x1:g})")
+    if box.y1 <= box.y0:
+        raise InputError(f"{where}: the box needs y1 > y0 (got y0={box.y0:g}, y1={box.y1:g})")
+
+
+def validate(inc: InclusionSet, box_where: str | None = None) -> Validation:
+    """Refuse an invalid inclusion set with an InputError naming the place.
+
+    Checks: finite numbers, radius > 0, the box, inclusions inside the box,
+    no overlapping pair (touching within TOUCH_RTOL is allowed and reported).
+    """
+    c, r = inc.centres, inc.radii
+    bad = np.flatnonzero(~(np.isfinite(c).all(axis=1) & np.isfinite(r)))
+    if len(bad):
+        raise InputError(f"{inc.locate(int(bad[0]))}: NaN or Inf in centre or radius")
+    bad = np.flatnonzero(r <= 0)
+    if len(bad):
+        raise InputError(f"{inc.locate(int(bad[0]))}: radius must be > 0 (got {r[bad[0]]:g})")
+    scale = float(np.abs(c).max() + r.max())
+    touching_box = np.empty(0, np.int64)
+    if inc.box is not None:
+        b = inc.box
+        validate_box(b, box_where or f"{inc.source}: domain.box")
+        tol = gap_tolerance(r, scale)
+        # gaps to the four sides, in the site order bottom, right, top, left
+        side_gap = np.stack([c[:, 1] - r - b.y0, b.x1 - c[:, 0] - r, b.y1 - c[:, 1] - r, c[:, 0] - r - b.x0], axis=1)
+        out = np.flatnonzero((side_gap < -tol[:, None]).any(axis=1))
+        if len(out):
+            i = int(out[0])
+            raise InputError(f"{inc.locate(i)}: the disc (centre {c[i, 0]:g},{c[i, 1]:g}, radius {r[i]:g}) "
+                             f"leaves the box [{b.x0:g},{b.x1:g}]x[{b.y0:g},{b.y1:g}]")
+        touching_box = np.flatnonzero((side_gap <= tol[:, None]).any(axis=1))
+    pairs, gaps = close_pairs(c, r, max_gap=float(gap_tolerance(2 * r.max(), scale)))
+    tol = gap_tolerance(r[pairs].sum(axis=1), scale)
+    overlap = gaps < -tol
+    if overlap.any():
+        k = int(np.flatnonzero(overlap)[np.argmin(gaps[overlap])])
+        i, j = pairs[k]
+        raise InputError(f"{inc.locate(int(i))} and {inc.locate(int(j)).split(': ')[-1]}: inclusions {i} and {j} "
+                         f"overlap by {-gaps[k]:.6g}")
+    return Validation(touching_pairs=pairs[gaps <= tol], touching_box=touching_box)

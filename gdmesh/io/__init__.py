@@ -1,0 +1,1 @@
+"""Writers: atomic file output, partition files, meshes."""

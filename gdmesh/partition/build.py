@@ -1,0 +1,453 @@
+"""Build the exact generalized Delaunay partition of discs (hull or box).
+
+inclusions -> sites -> boundary walks (partition/walk.py) -> vertices ->
+triangles (co-circular polygons fanned) -> channels -> certificate.
+
+The walks are exact for the sites they are given; a cell is complete when
+every site that could still reach it was a candidate: a site m borders cell i
+only if gap(i, m) <= 2 t at some point of i's boundary, and t along a cell
+boundary is largest at its vertices, so "all sites with gap < 2 max t" is
+enough. Discs whose candidate list may have missed such a site, whose vertices
+their neighbours did not find, or whose walk did not close are walked again
+with the exact neighbourhood. The certificate then checks the result globally.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from gdmesh.errors import CertificateError
+from gdmesh.geometry.bisector import channel_points
+from gdmesh.geometry.hull import disc_hull
+from gdmesh.geometry.sites import Sites
+from gdmesh.partition.certificate import certify
+from gdmesh.partition.model import Partition
+from gdmesh.partition.walk import TWO_PI, WalkResult, positive_arc, sinusoids, walk
+
+log = logging.getLogger("gdmesh")
+
+NEIGHBOURS = 12  # first-round candidates per disc (plus the box sides / hull neighbours)
+MERGE_RTOL = 1e-9  # vertices closer than this (times the input size) are one co-circular vertex
+
+
+def build_partition(centres, radii, box=None, check: bool = True) -> Partition:
+    """The generalized Delaunay partition of discs in ``box`` (a Box) or their hull."""
+    sites = Sites.build(centres, radii, box)
+    hull = None if box is not None else disc_hull(sites.centres, sites.radii)
+    events = vertex_events(sites, hull)
+    tri = assemble_triangles(sites, events)
+    ch = assemble_channels(sites, tri, hull, events)
+    consistent = ch.pop("consistent")
+    part = Partition(sites=sites, **tri, **ch)
+    if check:
+        part.certificate = certify(part, hull, consistent)
+        if not part.certificate["ok"]:
+            raise CertificateError("the partition failed its certificate: " + part.certificate["failures"][0])
+    return part
+
+
+# ---------------------------------------------------------------- vertices
+
+def _hull_neighbours(hull, n):
+    """(n, w) array: each disc's neighbours along the hull chain (-1 padded)."""
+    s = hull.sites
+    if len(s) < 2:
+        return np.full((n, 0), -1)
+    pairs = np.concatenate([np.stack([s, np.roll(s, 1)], 1), np.stack([s, np.roll(s, -1)], 1)])
+    pairs = np.unique(pairs[pairs[:, 0] != pairs[:, 1]], axis=0)
+    counts = np.bincount(pairs[:, 0], minlength=n)
+    width = int(counts.max())
+    out = np.full((n, width), -1)
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    slot = np.arange(len(pairs)) - start[pairs[:, 0]]
+    out[pairs[:, 0], slot] = pairs[:, 1]
+    return out
+
+
+def _candidates(tree, sites, discs, k, extra):
+    """The k nearest discs of each of ``discs`` (by centre), plus the extra columns.
+
+    Returns (candidates (M, K) with -1 for none, bound (M,)): every disc that is
+    not a candidate has a surface gap of at least ``bound``.
+    """
+    n = sites.n_discs
+    k = min(k, n - 1)
+    if k > 0:
+        dist, idx = tree.query(sites.centres[discs], k + 1)
+        cand = idx[:, 1:]
+        bound = dist[:, -1] - sites.radii[discs] - sites.radii.max()
+        if k == n - 1:
+            bound = np.full(len(discs), np.inf)
+    else:
+        cand, bound = np.zeros((len(discs), 0), np.int64), np.full(len(discs), np.inf)
+    return np.concatenate([cand, extra[discs]], axis=1), bound
+
+
+def _ball_candidates(tree, sites, discs, reach, extra):
+    """Every disc whose surface gap to each of ``discs`` is below twice its reach (exact)."""
+    radius = sites.radii[discs] + 2 * reach * (1 + 1e-9) + sites.radii.max() + 1e-9 * sites.scale
+    near = tree.query_ball_point(sites.centres[discs], radius)
+    lists = [sorted(set(nb) - {int(d)}) for nb, d in zip(near, discs)]
+    return np.concatenate([_pad(lists), extra[discs]], axis=1), np.full(len(discs), np.inf)
+
+
+def _walk_rounds(sites, hull, tiers=(10, 32, 128)):
+    """Walk every cell, then walk again (with more candidates) the cells that
+    cannot yet be shown complete or that disagree with their neighbours.
+    The last round takes, for each cell left, every disc within twice its reach."""
+    n = sites.n_discs
+    tree = cKDTree(sites.centres)
+    if hull is None:
+        extra = np.tile(n + np.arange(4), (n, 1))  # the box sides
+    else:
+        extra = _hull_neighbours(hull, n)
+    todo = np.arange(n)
+    res = None
+    required: dict = {}
+    reach_all = np.zeros(n)
+    rounds = list(tiers) + [None] * 4
+    for round_, tier in enumerate(rounds):
+        if tier is None:
+            cand, bound = _ball_candidates(tree, sites, todo, reach_all[todo], extra)
+        else:
+            cand, bound = _candidates(tree, sites, todo, tier, extra)
+        if required:
+            add = _pad([sorted(required.get(int(d), ())) for d in todo])
+            cand = np.concatenate([cand, add], axis=1)
+        new = walk(sites, todo, cand, hull_mode=hull is not None, max_steps=2 * cand.shape[1] + 16)
+        if res is None:
+            res = new
+        else:
+            redo = np.zeros(n, bool)
+            redo[todo] = True
+            res = _replace(res, new, redo)
+        reach = np.zeros(n)
+        np.maximum.at(reach, new.vertex_sites[:, 0], new.vertex_t)
+        reach_all[todo] = reach[todo]
+        reach = reach[todo]
+        # complete: no site left out can come within twice the largest vertex circle
+        unsure = bound < 2 * reach * (1 + 1e-9) + 1e-12 * sites.scale
+        if hull is not None:  # unbounded cells rest on the hull neighbours and the certificate
+            unsure &= np.isin(todo, hull.sites, invert=True)
+        again = np.zeros(n, bool)
+        again[todo[unsure]] = True
+        again[new.failed_discs] = True
+        required = _unconfirmed(sites, res, hull)
+        again[list(required)] = True
+        if not again.any():
+            return res
+        if round_ == len(rounds) - 1:
+            break
+        todo = np.flatnonzero(again)
+        log.debug("partition: %d cells walked again with %s candidates", len(todo), tier)
+    raise CertificateError("the boundary walks did not settle (inconsistent vertices remain)")
+
+
+def _pad(lists, width=None):
+    width = width or max((len(x) for x in lists), default=0)
+    out = np.full((len(lists), width), -1)
+    for r, x in enumerate(lists):
+        out[r, :len(x)] = x
+    return out
+
+
+def vertex_events(sites, hull) -> WalkResult:
+    if sites.n_discs == 1 and hull is not None:
+        return WalkResult(np.zeros((0, 3), np.int64), np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2), np.int64),
+                          np.zeros(0), np.zeros(0, np.int8), np.zeros(0, np.int64))
+    return _walk_rounds(sites, hull)
+
+
+def _replace(res, new, redo):
+    keep_v = ~redo[res.vertex_sites[:, 0]]
+    keep_h = ~redo[res.hull_sites[:, 0]] if len(res.hull_sites) else np.zeros(0, bool)
+    out = WalkResult(
+        np.concatenate([res.vertex_sites[keep_v], new.vertex_sites]),
+        np.concatenate([res.vertex_x[keep_v], new.vertex_x]),
+        np.concatenate([res.vertex_t[keep_v], new.vertex_t]),
+        np.concatenate([res.hull_sites[keep_h], new.hull_sites]),
+        np.concatenate([res.hull_angle[keep_h], new.hull_angle]),
+        np.concatenate([res.hull_kind[keep_h], new.hull_kind]),
+        np.concatenate([res.failed_discs[~redo[res.failed_discs]], new.failed_discs]))
+    return out
+
+
+def _canonical(triples):
+    """Rotate each counterclockwise triple so its smallest site comes first."""
+    r = np.argmin(triples, axis=1)
+    cols = (r[:, None] + np.arange(3)) % 3
+    return np.take_along_axis(triples, cols, axis=1)
+
+
+def _codes(triples, v):
+    t = triples.astype(np.int64)
+    return (t[:, 0] * v + t[:, 1]) * v + t[:, 2]
+
+
+def _unconfirmed(sites, res, hull) -> dict:
+    """Discs whose vertices (or hull edges) their neighbours do not confirm: disc -> sites to add."""
+    n, v = sites.n_discs, sites.n_sites
+    tri = _canonical(res.vertex_sites)
+    codes = _codes(tri, v)
+    # which corner of the canonical triple found it; each disc corner must find it once
+    corner = np.argmax(tri == res.vertex_sites[:, :1], axis=1)
+    found = np.unique(codes * 3 + corner)
+    keys, counts = np.unique(found // 3, return_counts=True)
+    key_sites = np.stack([keys // (v * v), (keys // v) % v, keys % v], 1)
+    expected = (key_sites < n).sum(axis=1)
+    need: dict = {}
+    # a vertex not found by all its discs is wrong or missed: walk all of them again
+    for kidx in np.flatnonzero(counts < expected):
+        members = [int(x) for x in key_sites[kidx]]
+        for m in members:
+            if m < n:
+                need.setdefault(m, set()).update(x for x in members if x != m)
+    if hull is not None and len(res.hull_sites):
+        # an edge (i, j) leaving to infinity on i comes back from infinity on j
+        lv = res.hull_sites[res.hull_kind > 0]
+        bk = res.hull_sites[res.hull_kind < 0][:, ::-1]
+        for i, j in set(map(tuple, lv.tolist())) ^ set(map(tuple, bk.tolist())):
+            need.setdefault(i, set()).add(j)
+            need.setdefault(j, set()).add(i)
+    return need
+
+
+# ---------------------------------------------------------------- triangles
+
+def _three_side_vertices(sites):
+    """Circles tangent to three box sides (no disc walks find these)."""
+    n = sites.n_discs
+    out_s, out_x, out_t = [], [], []
+    for drop in range(4):
+        w = [q for q in range(4) if q != drop]
+        A = np.array([[*sites.normals[q], -1.0] for q in w])
+        b = sites.offsets[w]
+        if abs(np.linalg.det(A)) < 1e-12:
+            continue
+        x, y, t = np.linalg.solve(A, b)
+        p = np.array([x, y])
+        if t < 0:
+            continue
+        if sites.normals[drop] @ p - sites.offsets[drop] < t * (1 - 1e-12):
+            continue
+        if n and np.min(np.linalg.norm(sites.centres - p, axis=1) - sites.radii) < t * (1 - 1e-12):
+            continue
+        tri = np.array([n + q for q in w])
+        u = -sites.normals[w]
+        if (u[1, 0] - u[0, 0]) * (u[2, 1] - u[0, 1]) - (u[1, 1] - u[0, 1]) * (u[2, 0] - u[0, 0]) < 0:
+            tri = tri[[0, 2, 1]]
+        out_s.append(tri)
+        out_x.append(p)
+        out_t.append(t)
+    return (np.array(out_s, np.int64).reshape(-1, 3), np.array(out_x).reshape(-1, 2), np.array(out_t))
+
+
+def _touch_angle(sites, x, site):
+    u = sites.project(x, site) - x
+    return np.arctan2(u[..., 1], u[..., 0])
+
+
+def assemble_triangles(sites, res) -> dict:
+    v = sites.n_sites
+    triples, xs, ts = res.vertex_sites, res.vertex_x, res.vertex_t
+    if sites.box is not None:
+        s3, x3, t3 = _three_side_vertices(sites)
+        triples, xs, ts = np.concatenate([triples, s3]), np.concatenate([xs, x3]), np.concatenate([ts, t3])
+    tri = _canonical(triples)
+    codes = _codes(tri, v)
+    uniq, first, inverse = np.unique(codes, return_index=True, return_inverse=True)
+    count = np.bincount(inverse, minlength=len(uniq)).astype(float)
+    centre = np.stack([np.bincount(inverse, xs[:, 0], len(uniq)), np.bincount(inverse, xs[:, 1], len(uniq))], 1) / count[:, None]
+    radius = np.bincount(inverse, ts, len(uniq)) / count
+    tsites = tri[first]
+    split = np.full(len(uniq), -1)
+    split_lists = []
+    # co-circular sites: vertices that coincide are one polygon, fanned from its smallest site
+    pairs = cKDTree(centre).query_pairs(MERGE_RTOL * sites.scale, output_type="ndarray") if len(uniq) > 1 else np.zeros((0, 2), int)
+    if len(pairs):
+        g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(uniq),) * 2)
+        ncomp, label = connected_components(g, directed=False)
+        sizes = np.bincount(label, minlength=ncomp)
+        merged = np.flatnonzero(sizes[label] > 1)
+        keep = np.ones(len(uniq), bool)
+        keep[merged] = False
+        new_s, new_c, new_r, new_split = [tsites[keep]], [centre[keep]], [radius[keep]], [split[keep]]
+        order = np.argsort(label[merged], kind="stable")
+        groups = np.split(merged[order], np.flatnonzero(np.diff(label[merged][order])) + 1)
+        for gid, members in enumerate(groups):
+            poly = np.unique(tsites[members])
+            c = centre[members].mean(axis=0)
+            r = radius[members].mean()
+            ang = _touch_angle(sites, np.broadcast_to(c, (len(poly), 2)), poly)
+            poly = poly[np.argsort(ang)]
+            poly = np.roll(poly, -int(np.argmin(poly)))
+            fan = np.stack([np.full(len(poly) - 2, poly[0]), poly[1:-1], poly[2:]], 1)
+            new_s.append(fan)
+            new_c.append(np.broadcast_to(c, (len(fan), 2)))
+            new_r.append(np.full(len(fan), r))
+            new_split.append(np.full(len(fan), gid if len(poly) > 3 else -1))
+            if len(poly) > 3:
+                split_lists.append(poly)
+        tsites, centre, radius, split = (np.concatenate(a) for a in (new_s, new_c, new_r, new_split))
+        # renumber split ids densely in order of appearance
+        ids = np.unique(split[split >= 0])
+        remap = np.full(len(groups), -1)
+        remap[ids] = np.arange(len(ids))
+        split = np.where(split >= 0, remap[np.maximum(split, 0)], -1)
+        split_lists = [split_lists[i] for i in range(len(split_lists))]
+    # a deterministic order: by the sorted site triple
+    order = np.lexsort((centre[:, 1], centre[:, 0], *np.sort(tsites, axis=1).T[::-1]))
+    tsites, centre, radius, split = tsites[order], centre[order], radius[order], split[order]
+    points = sites.project(centre[:, None, :], tsites)
+    indptr = np.concatenate([[0], np.cumsum([len(p) for p in split_lists])]).astype(np.int64)
+    flat = np.concatenate(split_lists).astype(np.int64) if split_lists else np.zeros(0, np.int64)
+    return dict(triangle_sites=tsites.astype(np.int64), triangle_points=points, triangle_center=centre,
+                triangle_radius=radius, triangle_split=split.astype(np.int64),
+                split_sites_indptr=indptr, split_sites=flat)
+
+
+# ---------------------------------------------------------------- channels
+
+def _preferred(a, b, n):
+    """The channel is kept from site a if a is its first site: discs before sides, then smaller index."""
+    a_disc, b_disc = a < n, b < n
+    return (a_disc & ~b_disc) | ((a_disc == b_disc) & (a < b))
+
+
+def assemble_channels(sites, tri, hull, events) -> dict:
+    n, v = sites.n_discs, sites.n_sites
+    ts, pts, cen = tri["triangle_sites"], tri["triangle_points"], tri["triangle_center"]
+    T = len(ts)
+    # every (triangle, corner): its site, the site before it and after it (counterclockwise)
+    t_idx = np.repeat(np.arange(T), 3)
+    pos = np.tile(np.arange(3), T)
+    site = ts[t_idx, pos]
+    prev = ts[t_idx, (pos + 1) % 3]
+    nxt = ts[t_idx, (pos + 2) % 3]
+    touch = pts[t_idx, pos]
+    param = sites.parameter(touch, site)
+    # tie at one point (a fanned polygon): order by the previous site's touching point around the centre
+    u_self = touch - cen[t_idx]
+    u_prev = pts[t_idx, (pos + 1) % 3] - cen[t_idx]
+    tie = np.mod(np.arctan2(u_prev[:, 1], u_prev[:, 0]) - np.arctan2(u_self[:, 1], u_self[:, 0]), TWO_PI)
+    order = np.lexsort((tie, param, site))
+    site, prev, nxt, param, t_idx = site[order], prev[order], nxt[order], param[order], t_idx[order]
+    m = len(site)
+    start = np.flatnonzero(np.r_[True, site[1:] != site[:-1]]) if m else np.zeros(0, np.int64)
+    size = np.diff(np.r_[start, m]).astype(np.int64)
+    group_start = np.repeat(start, size)
+    group_end = np.repeat(start + size, size)
+    succ = np.arange(m) + 1
+    wrap = succ == group_end
+    succ[wrap] = group_start[wrap]
+    is_side = site >= n
+    joined = (nxt == prev[succ]) & ~(wrap & is_side)
+    # an unbounded cell: where its edge leaves to infinity, the two triangles are not joined
+    for i, ang in zip(events.hull_sites[events.hull_kind > 0, 0], events.hull_angle[events.hull_kind > 0]):
+        lo, hi = np.searchsorted(site, i), np.searchsorted(site, i, side="right")
+        if hi > lo:
+            k = lo + (np.searchsorted(param[lo:hi], np.angle(np.exp(1j * ang))) - 1) % (hi - lo)
+            joined[k] = False
+    rows = []  # (a, b, t0, t1, alpha, beta)
+
+    def extent(a, lo, hi):
+        return np.where(a < n, lo + np.mod(hi - lo, TWO_PI), hi)
+
+    # finite channels
+    j = np.flatnonzero(joined)
+    rows.append((site[j], nxt[j], t_idx[j], t_idx[succ[j]], param[j], extent(site[j], param[j], param[succ[j]])))
+    # an open end: a hull end (discs) or a box corner (sides)
+    o = np.flatnonzero(~joined)
+    a, e, p_ = site[o], nxt[o], prev[succ[o]]
+    alpha_o, beta_o = param[o], np.empty(len(o))
+    alpha_i, beta_i = np.empty(len(o)), param[succ[o]]
+    disc = a < n
+    if disc.any():
+        phi, w = positive_arc(*sinusoids(sites, a[disc], e[disc]))
+        beta_o[disc] = alpha_o[disc] + np.mod(phi + w - alpha_o[disc], TWO_PI)
+        phi, w = positive_arc(*sinusoids(sites, a[disc], p_[disc]))
+        alpha_i[disc] = phi - w
+        beta_i[disc] = alpha_i[disc] + np.mod(beta_i[disc] - alpha_i[disc], TWO_PI)
+    if (~disc).any():
+        seg = sites.side_segments()[a[~disc] - n]
+        nrm = sites.normals[a[~disc] - n]
+        tau = np.stack([-nrm[:, 1], nrm[:, 0]], 1)
+        beta_o[~disc] = np.einsum("ij,ij->i", seg[:, 0], tau)  # the corner where the side starts
+        alpha_i[~disc] = np.einsum("ij,ij->i", seg[:, 1], tau)
+    rows.append((a, e, t_idx[o], np.full(len(o), -1), alpha_o, beta_o))
+    rows.append((a, p_, np.full(len(o), -1), t_idx[succ[o]], alpha_i, beta_i))
+    ca, cb, c0, c1, al, be = (np.concatenate(x) for x in zip(*rows))
+    mine = _preferred(ca, cb, n)
+    theirs = ~mine
+    # the two emissions of a channel must agree
+    key_mine = np.stack([ca[mine], cb[mine], c0[mine], c1[mine]], 1)
+    key_theirs = np.stack([cb[theirs], ca[theirs], c1[theirs], c0[theirs]], 1)
+    agree = len(key_mine) == len(key_theirs) and np.array_equal(
+        key_mine[np.lexsort(key_mine.T[::-1])], key_theirs[np.lexsort(key_theirs.T[::-1])])
+    ca, cb, c0, c1, al, be = ca[mine], cb[mine], c0[mine], c1[mine], al[mine], be[mine]
+    # channels with no triangle at all: both ends on the hull (collinear discs, N = 2)
+    if hull is not None and len(hull.sites) > 1:
+        s = hull.sites
+        hp = np.sort(np.stack([s, np.roll(s, -1)], 1), axis=1)
+        hp = hp[hp[:, 0] != hp[:, 1]]
+        open_ends = np.concatenate([np.sort(np.stack([ca, cb], 1)[c0 < 0], axis=1),
+                                    np.sort(np.stack([ca, cb], 1)[c1 < 0], axis=1)])
+        left = _multiset_minus(hp, open_ends)
+        pairs, cnt = np.unique(left, axis=0, return_counts=True) if len(left) else (np.zeros((0, 2), int), np.zeros(0, int))
+        if np.any(cnt % 2):
+            agree = False
+        fa = np.repeat(pairs[:, 0], cnt // 2)
+        fb = np.repeat(pairs[:, 1], cnt // 2)
+        if len(fa):
+            phi, w = positive_arc(*sinusoids(sites, fa, fb))
+            ca, cb = np.concatenate([ca, fa]), np.concatenate([cb, fb])
+            c0, c1 = np.concatenate([c0, -np.ones(len(fa), int)]), np.concatenate([c1, -np.ones(len(fa), int)])
+            al, be = np.concatenate([al, phi - w]), np.concatenate([be, phi + w])
+    order = np.lexsort((al, c1, c0, cb, ca))
+    ca, cb, c0, c1, al, be = (x[order] for x in (ca, cb, c0, c1, al, be))
+    channel_sites = np.stack([ca, cb], 1).astype(np.int64)
+    channel_range = np.stack([al, be], 1)
+    pa0, pb0 = channel_points(sites, ca, cb, al)
+    pa1, pb1 = channel_points(sites, ca, cb, be)
+    corners = np.stack([pa0, pa1, pb1, pb0], axis=1)
+    # which side of each end triangle a channel is
+    tri_ch = np.full((T, 3), -1, np.int64)
+    claimed_twice = False
+    for end in (c0, c1):
+        has = np.flatnonzero(end >= 0)
+        t = end[has]
+        s3 = ts[t]
+        side_ok = ((s3 == ca[has, None]) & (np.roll(s3, -1, axis=1) == cb[has, None])) | \
+                  ((s3 == cb[has, None]) & (np.roll(s3, -1, axis=1) == ca[has, None]))
+        k = np.argmax(side_ok, axis=1)
+        if np.any(tri_ch[t, k] >= 0):
+            claimed_twice = True
+        tri_ch[t, k] = has
+    E = len(ca)
+    ends = np.concatenate([ca, cb])
+    order = np.argsort(ends, kind="stable")
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(ends, minlength=v))]).astype(np.int64)
+    site_ch = np.concatenate([np.arange(E), np.arange(E)])[order].astype(np.int64)
+    consistent = bool(agree and not claimed_twice)
+    return dict(channel_sites=channel_sites, channel_triangles=np.stack([c0, c1], 1).astype(np.int64),
+                channel_range=channel_range, channel_corners=corners, triangle_channels=tri_ch,
+                site_channels_indptr=indptr, site_channels=site_ch, consistent=consistent)
+
+
+def _multiset_minus(a, b):
+    """Rows of a minus rows of b, as multisets (both (k, 2) int)."""
+    if not len(b):
+        return a
+    ua, ca_ = np.unique(a, axis=0, return_counts=True) if len(a) else (np.zeros((0, 2), int), np.zeros(0, int))
+    ub, cb_ = np.unique(b, axis=0, return_counts=True)
+    out = []
+    bmap = {tuple(r): c for r, c in zip(ub.tolist(), cb_.tolist())}
+    for r, c in zip(ua.tolist(), ca_.tolist()):
+        left = c - bmap.get(tuple(r), 0)
+        out += [r] * max(left, 0)
+    return np.array(out, dtype=np.int64).reshape(-1, 2)

@@ -1,0 +1,134 @@
+"""The certificate every partition carries: checked, not assumed.
+
+- empty circles: no site is closer to a triangle's centre than its radius
+  (KD-tree over the discs, the box sides directly), to a relative tolerance;
+- Euler: V - E + T = 1 and 3T + h = 2E (h = open channel ends: hull or corner);
+- area: discs + triangles + channels (exact boundary integrals of their
+  curved sides) add up to the domain's area, to round-off;
+- consistency: both sites of every channel agree on it, and every triangle
+  side is the end of exactly one channel.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+EMPTY_RTOL = 1e-8  # of the input size: round-off plus the co-circular merge tolerance
+AREA_RTOL = 1e-9
+
+
+def _arc(c, r, a, b):
+    """Integral of (x dy - y dx) along the circle (c, r) from angle a to b (b >= a)."""
+    return r * r * (b - a) + r * c[..., 0] * (np.sin(b) - np.sin(a)) - r * c[..., 1] * (np.cos(b) - np.cos(a))
+
+
+def _cross(p, q):
+    return p[..., 0] * q[..., 1] - p[..., 1] * q[..., 0]
+
+
+def channel_areas(part) -> np.ndarray:
+    """Exact area of every channel, from its boundary: the arc on a, the end
+    segments, and the side on b (an arc of b, or straight)."""
+    s = part.sites
+    n = s.n_discs
+    a, b = part.channel_sites[:, 0], part.channel_sites[:, 1]
+    al, be = part.channel_range[:, 0], part.channel_range[:, 1]
+    A0, A1, B1, B0 = (part.channel_corners[:, k] for k in range(4))
+    area = np.zeros(len(a))
+    disc_a = a < n
+    if disc_a.any():
+        i = np.flatnonzero(disc_a)
+        ca, ra = s.centres[a[i]], s.radii[a[i]]
+        total = _arc(ca, ra, al[i], be[i]) + _cross(A1[i], B1[i]) + _cross(B0[i], A0[i])
+        bi = b[i]
+        on_disc = bi < n
+        side_b = _cross(B1[i], B0[i])
+        if on_disc.any():
+            k = np.flatnonzero(on_disc)
+            cb, rb = s.centres[bi[k]], s.radii[bi[k]]
+            p1, p0 = B1[i[k]] - cb, B0[i[k]] - cb
+            psi1 = np.arctan2(p1[:, 1], p1[:, 0])
+            psi0 = psi1 + np.mod(np.arctan2(p0[:, 1], p0[:, 0]) - psi1, 2 * np.pi)
+            # a zero-length channel has psi0 == psi1; a real one never wraps b fully
+            side_b[k] = _arc(cb, rb, psi1, psi0)
+        area[i] = -0.5 * (total + side_b)
+    w = np.flatnonzero(~disc_a)
+    if len(w):
+        poly = part.channel_corners[w]
+        area[w] = 0.5 * np.abs(_cross(poly, np.roll(poly, -1, axis=1)).sum(axis=1))
+    return area
+
+
+def triangle_areas(part) -> np.ndarray:
+    p = part.triangle_points
+    return 0.5 * _cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+
+
+def worst_empty_violation(part) -> float:
+    """max over triangles of (t - distance of the nearest site) / input size; <= 0 is empty."""
+    s = part.sites
+    T = part.n_triangles
+    if T == 0:
+        return 0.0
+    v, t = part.triangle_center, part.triangle_radius
+    worst = -np.inf
+    if s.n_discs:
+        tree = cKDTree(s.centres)
+        k = min(s.n_discs, 8)
+        rmax = s.radii.max()
+        d, idx = tree.query(v, k=k)
+        d, idx = d.reshape(T, k), idx.reshape(T, k)
+        gap = (d - s.radii[idx]).min(axis=1)
+        worst = np.max(t - gap)
+        unsure = np.flatnonzero(d[:, -1] - rmax < t)  # a farther disc might still reach the circle
+        if len(unsure) and k < s.n_discs:
+            near = tree.query_ball_point(v[unsure], t[unsure] + rmax)
+            for row, members in zip(unsure, near):
+                m = np.asarray(members, int)
+                worst = max(worst, t[row] - np.min(np.linalg.norm(s.centres[m] - v[row], axis=1) - s.radii[m]))
+    if len(s.offsets):
+        walls = v @ s.normals.T - s.offsets
+        worst = max(worst, float(np.max(t[:, None] - walls)))
+    return float(worst) / s.scale
+
+
+def domain_area(part, hull) -> float:
+    s = part.sites
+    return s.box.area if s.box is not None else hull.area(s.centres, s.radii)
+
+
+def certify(part, hull, consistent: bool) -> dict:
+    failures = []
+    V, E, T = part.n_sites, part.n_channels, part.n_triangles
+    h = int(np.sum(part.channel_triangles < 0))
+    if V - E + T != 1:
+        failures.append(f"Euler: V - E + T = {V - E + T}, expected 1")
+    if 3 * T + h != 2 * E:
+        failures.append(f"Euler: 3T + h = {3 * T + h} but 2E = {2 * E}")
+    worst = worst_empty_violation(part)
+    if worst > EMPTY_RTOL:
+        failures.append(f"a triangle's circle is not empty (a site reaches {worst:.3g} of the input size inside)")
+    ch_area = channel_areas(part)
+    tri_area = triangle_areas(part)
+    total = float(np.pi * np.sum(part.sites.radii ** 2) + tri_area.sum() + ch_area.sum())
+    dom = domain_area(part, hull)
+    rel = abs(total - dom) / dom
+    if rel > AREA_RTOL:
+        failures.append(f"areas: the elements cover {total:.12g}, the domain is {dom:.12g}")
+    if np.any(ch_area < -AREA_RTOL * dom) or np.any(tri_area < -AREA_RTOL * dom):
+        failures.append("an element has negative area")
+    if not consistent:
+        failures.append("channels: the two sites of a channel disagree about it")
+    if T and np.any(part.triangle_channels < 0):
+        failures.append("a triangle side is the end of no channel")
+    return {
+        "ok": not failures,
+        "failures": failures,
+        "sites": V, "channels": E, "triangles": T, "open_ends": h,
+        "euler": {"V-E+T": V - E + T, "3T+h": 3 * T + h, "2E": 2 * E},
+        "empty_circles": {"worst_violation": worst, "tolerance": EMPTY_RTOL,
+                          "note": "max (t - nearest site distance) / input size"},
+        "area": {"domain": dom, "elements": total, "relative_error": rel},
+        "co_circular_splits": int(len(part.split_sites_indptr) - 1),
+    }

@@ -1,0 +1,63 @@
+"""The generalized Delaunay partition as plainly shaped arrays.
+
+Sites: 0..N-1 the discs (input order), then N..N+3 the box sides (box mode).
+    T triangles, E channels:
+triangle_sites   (T, 3) int   the three sites, counterclockwise around the circle
+triangle_points  (T, 3, 2)    touching point on each of those sites (the corners)
+triangle_center  (T, 2), triangle_radius (T,): the empty tangent circle
+triangle_split   (T,)  int    -1, or the id of the co-circular polygon that was
+                              split into this and other triangles (see split_*)
+channel_sites    (E, 2) int   (a, b): a is a disc unless both are box sides
+channel_triangles (E, 2) int  triangle at the start / end of the range; -1 marks
+                              a hull end (the outer tangent) or a box corner
+channel_range    (E, 2)       [alpha, beta] of the parameter s on site a (angle on
+                              a disc; tau.p on a box side, see geometry/sites.py),
+                              beta >= alpha
+channel_corners  (E, 4, 2)    J(alpha,0), J(beta,0), J(beta,1), J(alpha,1)
+triangle_channels (T, 3) int  channel across the side from corner k to corner k+1
+site_channels_indptr (V+1,), site_channels (2E,): channels of each site (CSR)
+split_sites_indptr, split_sites: the sites of each co-circular polygon, CCW,
+                              fanned from its smallest site index
+The channel map is J(s, lam) = (1 - lam) proj_a(x(s)) + lam proj_b(x(s)),
+see gdmesh.elements.maps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gdmesh.geometry.sites import Sites
+
+
+@dataclass
+class Partition:
+    sites: Sites
+    triangle_sites: np.ndarray
+    triangle_points: np.ndarray
+    triangle_center: np.ndarray
+    triangle_radius: np.ndarray
+    triangle_split: np.ndarray
+    channel_sites: np.ndarray
+    channel_triangles: np.ndarray
+    channel_range: np.ndarray
+    channel_corners: np.ndarray
+    triangle_channels: np.ndarray
+    site_channels_indptr: np.ndarray
+    site_channels: np.ndarray
+    split_sites_indptr: np.ndarray
+    split_sites: np.ndarray
+    certificate: dict = field(default_factory=dict)
+
+    @property
+    def n_sites(self) -> int:
+        return self.sites.n_sites
+
+    @property
+    def n_triangles(self) -> int:
+        return len(self.triangle_sites)
+
+    @property
+    def n_channels(self) -> int:
+        return len(self.channel_sites)
