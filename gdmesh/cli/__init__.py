@@ -43,9 +43,9 @@ def cli(verbose: int, quiet: int):
 
 
 def _register():
-    from gdmesh.cli import generate, info
+    from gdmesh.cli import generate, info, partition
 
-    for module in (info, generate):
+    for module in (info, partition, generate):
         cli.add_command(module.command)
 
 

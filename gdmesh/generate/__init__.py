@@ -15,10 +15,10 @@ import numpy as np
 
 from gdmesh.errors import EXIT_FAILED, GdmeshError, InputError
 from gdmesh.generate.radii import RadiusDistribution, parse_distribution, parse_radius
-from gdmesh.generate.rsa import MAX_ATTEMPTS, rsa
+from gdmesh.generate.rsa import MAX_ATTEMPTS, rsa as _rsa  # keeps gdmesh.generate.rsa the module
 from gdmesh.inclusions.model import Box, InclusionSet
 
-__all__ = ["generate", "draw_radii", "rsa", "achieved_fraction", "JammedError", "RadiusDistribution",
+__all__ = ["generate", "draw_radii", "achieved_fraction", "JammedError", "RadiusDistribution",
            "parse_distribution", "parse_radius", "METHODS", "MAX_ATTEMPTS"]
 
 METHODS = ("rsa", "grow")
@@ -92,7 +92,7 @@ def generate(box: Box, dist: RadiusDistribution, seed: int, n: int | None = None
 
         res = grow(radii, box, place_rng, gap, margin, max_attempts, progress)
     else:
-        res = rsa(radii, box, place_rng, gap, margin, max_attempts, progress=progress)
+        res = _rsa(radii, box, place_rng, gap, margin, max_attempts, progress=progress)
     if res.jammed:
         raise JammedError(_jam_message(method, res, len(radii), box, fraction, wanted, max_attempts))
     return InclusionSet.discs(res.centres, res.radii, box=box, source="<generate>")

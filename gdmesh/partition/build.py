@@ -158,7 +158,7 @@ def _pad(lists, width=None):
 
 def vertex_events(sites, hull) -> WalkResult:
     if sites.n_discs == 1 and hull is not None:
-        return WalkResult(np.zeros((0, 3), np.int64), np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2), np.int64),
+        return WalkResult(np.zeros((0, 3), np.int64), np.zeros((0, 2)), np.zeros(0), np.zeros(0, bool), np.zeros((0, 2), np.int64),
                           np.zeros(0), np.zeros(0, np.int8), np.zeros(0, np.int64))
     return _walk_rounds(sites, hull)
 
@@ -170,6 +170,7 @@ def _replace(res, new, redo):
         np.concatenate([res.vertex_sites[keep_v], new.vertex_sites]),
         np.concatenate([res.vertex_x[keep_v], new.vertex_x]),
         np.concatenate([res.vertex_t[keep_v], new.vertex_t]),
+        np.concatenate([res.vertex_tie[keep_v], new.vertex_tie]),
         np.concatenate([res.hull_sites[keep_h], new.hull_sites]),
         np.concatenate([res.hull_angle[keep_h], new.hull_angle]),
         np.concatenate([res.hull_kind[keep_h], new.hull_kind]),
@@ -195,14 +196,23 @@ def _unconfirmed(sites, res, hull) -> dict:
     tri = _canonical(res.vertex_sites)
     codes = _codes(tri, v)
     # which corner of the canonical triple found it; each disc corner must find it once
-    corner = np.argmax(tri == res.vertex_sites[:, :1], axis=1)
+    finder = res.vertex_sites[:, 0]
+    corner = np.argmax(tri == finder[:, None], axis=1)
     found = np.unique(codes * 3 + corner)
     keys, counts = np.unique(found // 3, return_counts=True)
     key_sites = np.stack([keys // (v * v), (keys // v) % v, keys % v], 1)
     expected = (key_sites < n).sum(axis=1)
     need: dict = {}
+    short = counts < expected
+    tie_keys = np.unique(codes[res.vertex_tie])
+    if len(tie_keys):
+        # co-circular sites: the discs find different triples at one point; it is
+        # confirmed when every disc of the polygon found some triple there
+        at = np.isin(codes, tie_keys)
+        ok_keys = _confirmed_polygons(sites, tri[at], res.vertex_x[at], finder[at], codes[at])
+        short &= ~np.isin(keys, ok_keys)
     # a vertex not found by all its discs is wrong or missed: walk all of them again
-    for kidx in np.flatnonzero(counts < expected):
+    for kidx in np.flatnonzero(short):
         members = [int(x) for x in key_sites[kidx]]
         for m in members:
             if m < n:
@@ -215,6 +225,29 @@ def _unconfirmed(sites, res, hull) -> dict:
             need.setdefault(i, set()).add(j)
             need.setdefault(j, set()).add(i)
     return need
+
+
+def _clusters(points, tol):
+    """Labels of points closer than tol (connected components)."""
+    if len(points) < 2:
+        return np.zeros(len(points), np.int64)
+    pairs = cKDTree(points).query_pairs(tol, output_type="ndarray")
+    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(points),) * 2)
+    return connected_components(g, directed=False)[1]
+
+
+def _confirmed_polygons(sites, triples, xs, finder, codes):
+    """Codes of co-circular vertices whose polygon every member disc visited."""
+    label = _clusters(xs, MERGE_RTOL * sites.scale)
+    n = sites.n_discs
+    members = np.unique(np.stack([np.repeat(label, 3), triples.reshape(-1)], 1), axis=0)
+    members = members[members[:, 1] < n]
+    visited = np.unique(np.stack([label, finder], 1), axis=0)
+    need = np.bincount(members[:, 0], minlength=label.max() + 1)
+    have = np.bincount(visited[:, 0], minlength=label.max() + 1)
+    # visited is a subset of members (a finder is a site of its triple), so counts decide
+    good = np.flatnonzero(need == have)
+    return np.unique(codes[np.isin(label, good)])
 
 
 # ---------------------------------------------------------------- triangles
@@ -258,9 +291,14 @@ def assemble_triangles(sites, res) -> dict:
     if sites.box is not None:
         s3, x3, t3 = _three_side_vertices(sites)
         triples, xs, ts = np.concatenate([triples, s3]), np.concatenate([xs, x3]), np.concatenate([ts, t3])
+    ties = res.vertex_tie
+    if sites.box is not None:
+        ties = np.concatenate([ties, np.ones(len(s3), bool)])  # cheap: at most four
     tri = _canonical(triples)
     codes = _codes(tri, v)
     uniq, first, inverse = np.unique(codes, return_index=True, return_inverse=True)
+    tie_u = np.zeros(len(uniq), bool)
+    tie_u[inverse[ties]] = True
     count = np.bincount(inverse, minlength=len(uniq)).astype(float)
     centre = np.stack([np.bincount(inverse, xs[:, 0], len(uniq)), np.bincount(inverse, xs[:, 1], len(uniq))], 1) / count[:, None]
     radius = np.bincount(inverse, ts, len(uniq)) / count
@@ -268,12 +306,12 @@ def assemble_triangles(sites, res) -> dict:
     split = np.full(len(uniq), -1)
     split_lists = []
     # co-circular sites: vertices that coincide are one polygon, fanned from its smallest site
-    pairs = cKDTree(centre).query_pairs(MERGE_RTOL * sites.scale, output_type="ndarray") if len(uniq) > 1 else np.zeros((0, 2), int)
-    if len(pairs):
-        g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(uniq),) * 2)
-        ncomp, label = connected_components(g, directed=False)
-        sizes = np.bincount(label, minlength=ncomp)
-        merged = np.flatnonzero(sizes[label] > 1)
+    cand = np.flatnonzero(tie_u)
+    label = np.full(len(uniq), -1)
+    label[cand] = _clusters(centre[cand], MERGE_RTOL * sites.scale)
+    sizes = np.bincount(label[cand], minlength=1) if len(cand) else np.zeros(1, int)
+    merged = cand[sizes[label[cand]] > 1] if len(cand) else cand
+    if len(merged):
         keep = np.ones(len(uniq), bool)
         keep[merged] = False
         new_s, new_c, new_r, new_split = [tsites[keep]], [centre[keep]], [radius[keep]], [split[keep]]

@@ -32,6 +32,7 @@ import numpy as np
 
 TWO_PI = 2.0 * np.pi
 ANGLE_TOL = 1e-10  # radians: an event this far behind still counts as "here" (co-circular ties)
+TIE_TOL = 1e-9  # radians: two takeovers this close are one co-circular vertex
 
 
 @dataclass
@@ -41,6 +42,7 @@ class WalkResult:
     vertex_sites (V, 3)  (i, j, k): disc i, its neighbour before and after the vertex
                          (counterclockwise around the vertex's circle)
     vertex_x (V, 2), vertex_t (V,): the tangent circle
+    vertex_tie (V,) bool: another site took over at the same angle (co-circular sites)
     hull_sites (H, 2), hull_angle (H,), hull_kind (H,): +1 the edge (i, j) leaves
         to infinity at that angle of disc i, -1 it comes back from infinity
     failed_discs (F,) discs whose walk did not close within its step budget
@@ -49,6 +51,7 @@ class WalkResult:
     vertex_sites: np.ndarray
     vertex_x: np.ndarray
     vertex_t: np.ndarray
+    vertex_tie: np.ndarray
     hull_sites: np.ndarray
     hull_angle: np.ndarray
     hull_kind: np.ndarray
@@ -140,8 +143,16 @@ def _walk_chunk(sites, discs, cand, hull_mode, max_steps):
         inv_rho = aj[:, None] + bj[:, None, 0] * ux + bj[:, None, 1] * uy
         usable &= inv_rho > 0
         delta = np.where(usable, _ahead(np.arctan2(uy, ux), s[:, None]), np.inf)
-        kk = np.argmin(delta, axis=1)
-        d_best = delta[ar, kk]
+        if delta.shape[1] > 1:
+            two = np.argpartition(delta, 1, axis=1)[:, :2]
+            kk = two[:, 0]
+            d_best = delta[ar, kk]
+            with np.errstate(invalid="ignore"):  # inf - inf where nothing is ahead
+                tie = delta[ar, two[:, 1]] - d_best < TIE_TOL
+        else:
+            kk = np.zeros(nr, np.int64)
+            d_best = delta[:, 0]
+            tie = np.zeros(nr, bool)
         if hull_mode:
             phi, w = positive_arc(aj, bj)
             d_end = _ahead(phi + w, s)
@@ -156,7 +167,7 @@ def _walk_chunk(sites, discs, cand, hull_mode, max_steps):
             rho = 1.0 / inv_rho[sel, kk[sel]]
             i = discs[rows[sel]]
             out_v.append((np.stack([i, cand[rows[sel], sl[sel]], cand[rows[sel], kk[sel]]], 1),
-                          sites.centres[i] + rho[:, None] * u, rho - sites.radii[i]))
+                          sites.centres[i] + rho[:, None] * u, rho - sites.radii[i], tie[sel]))
         closed = ~to_inf & finite & (acc[rows] + d_best > TWO_PI)
         slot[rows[vtx]] = kk[vtx]
         angle[rows[vtx]] = s[vtx] + d_best[vtx]
@@ -185,11 +196,11 @@ def _walk_chunk(sites, discs, cand, hull_mode, max_steps):
             done[r_[acc[r_] > TWO_PI]] = True
     failed |= ~done
     if out_v:
-        vs, vx, vt = (np.concatenate(p) for p in zip(*out_v))
+        vs, vx, vt, vtie = (np.concatenate(p) for p in zip(*out_v))
     else:
-        vs, vx, vt = np.zeros((0, 3), np.int64), np.zeros((0, 2)), np.zeros(0)
+        vs, vx, vt, vtie = np.zeros((0, 3), np.int64), np.zeros((0, 2)), np.zeros(0), np.zeros(0, bool)
     if out_h:
         hs, ha, hk = (np.concatenate(p) for p in zip(*out_h))
     else:
         hs, ha, hk = np.zeros((0, 2), np.int64), np.zeros(0), np.zeros(0, np.int8)
-    return WalkResult(vs.astype(np.int64), vx, vt, hs.astype(np.int64), ha, hk, discs[failed])
+    return WalkResult(vs.astype(np.int64), vx, vt, vtie, hs.astype(np.int64), ha, hk, discs[failed])

@@ -1,0 +1,36 @@
+"""The exact parametrizations of partition elements, vectorized.
+
+Channel E between sites a and b (gdp.md, generalizing the paper's eq. (19)):
+    J_E(s, lam) = (1 - lam) proj_a(x(s)) + lam proj_b(x(s)),  s in [alpha, beta], lam in [0, 1],
+x(s) the bisector point whose foot on a has parameter s. Nodes placed by it lie
+on the true geometry: lam = 0 on site a, lam = 1 on site b, and the ends
+s = alpha, beta are exactly the sides of the neighbouring triangles.
+Triangle: barycentric coordinates over its three touching points.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gdmesh.geometry.bisector import channel_points
+
+
+def channel_map(part, channel, s, lam):
+    """J_E(s, lam) for channels ``channel`` (broadcast with s and lam); returns (..., 2)."""
+    channel, s, lam = np.broadcast_arrays(np.asarray(channel), np.asarray(s, float), np.asarray(lam, float))
+    a, b = part.channel_sites[channel, 0], part.channel_sites[channel, 1]
+    pa, pb = channel_points(part.sites, a, b, s)
+    return (1.0 - lam)[..., None] * pa + lam[..., None] * pb
+
+
+def channel_map_unit(part, channel, xi, lam):
+    """J_E on the unit square: s = alpha + xi (beta - alpha), xi and lam in [0, 1]."""
+    channel, xi = np.broadcast_arrays(np.asarray(channel), np.asarray(xi, float))
+    rng = part.channel_range[channel]
+    return channel_map(part, channel, rng[..., 0] + xi * (rng[..., 1] - rng[..., 0]), lam)
+
+
+def triangle_map(part, triangle, bary):
+    """Points of triangles ``triangle`` (...) at barycentric coordinates ``bary`` (..., 3)."""
+    p = part.triangle_points[np.asarray(triangle)]
+    return np.einsum("...k,...kd->...d", np.asarray(bary, float), p)

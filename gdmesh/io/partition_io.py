@@ -1,0 +1,77 @@
+"""Partition files: JSON (readable) and NPZ (the same data as arrays, for large inputs).
+
+Both are deterministic: the same partition gives the same bytes (the NPZ
+archive is written with fixed time stamps, which numpy.savez does not do).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from gdmesh.geometry.sites import SIDE_NAMES
+from gdmesh.io.atomic import atomic_output
+
+ARRAYS = ("triangle_sites", "triangle_points", "triangle_center", "triangle_radius", "triangle_split",
+          "channel_sites", "channel_triangles", "channel_range", "channel_corners", "triangle_channels",
+          "site_channels_indptr", "site_channels", "split_sites_indptr", "split_sites")
+
+
+def partition_arrays(part, materials=None) -> dict:
+    """Every array of the partition file, by name."""
+    s = part.sites
+    out = {"site_centres": s.centres, "site_radii": s.radii, "side_segments": s.side_segments()}
+    if materials is not None:
+        out["site_material"] = np.asarray(materials, dtype=str)
+    for name in ARRAYS:
+        out[name] = getattr(part, name)
+    out["certificate"] = np.array(json.dumps(part.certificate, sort_keys=True))
+    return out
+
+
+def partition_document(part, materials=None) -> dict:
+    s = part.sites
+    sites = [{"shape": "disc", "center": c, "radius": r} for c, r in zip(s.centres.tolist(), s.radii.tolist())]
+    if materials is not None:
+        for site, m in zip(sites, materials):
+            site["material"] = str(m)
+    sites += [{"shape": "segment", "points": seg, "role": "boundary", "name": name}
+              for seg, name in zip(s.side_segments().tolist(), SIDE_NAMES)]
+    triangles = [{"sites": st, "points": pt, "center": c, "radius": r, **({"split": sp} if sp >= 0 else {})}
+                 for st, pt, c, r, sp in zip(part.triangle_sites.tolist(), part.triangle_points.tolist(),
+                                             part.triangle_center.tolist(), part.triangle_radius.tolist(),
+                                             part.triangle_split.tolist())]
+    channels = [{"sites": st, "triangles": tr, "range": rg, "corners": co}
+                for st, tr, rg, co in zip(part.channel_sites.tolist(), part.channel_triangles.tolist(),
+                                          part.channel_range.tolist(), part.channel_corners.tolist())]
+    ptr = part.split_sites_indptr
+    splits = [part.split_sites[ptr[k]:ptr[k + 1]].tolist() for k in range(len(ptr) - 1)]
+    return {"sites": sites, "triangles": triangles, "channels": channels, "splits": splits,
+            "certificate": part.certificate}
+
+
+def _npz_bytes(arrays: dict) -> bytes:
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED, allowZip64=True) as zf:
+        for name, value in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            with zf.open(info, "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
+    return buf.getvalue()
+
+
+def write_partition(part, path: str, fmt: str | None = None, materials=None) -> None:
+    """Write atomically as JSON or NPZ (from ``fmt`` or the suffix; stdout: JSON)."""
+    fmt = (fmt or Path(path).suffix.lstrip(".") or "json").lower()
+    if fmt == "npz":
+        data = _npz_bytes(partition_arrays(part, materials))
+    elif fmt == "json":
+        data = (json.dumps(partition_document(part, materials), separators=(",", ":")) + "\n").encode()
+    else:
+        raise ValueError(f"unknown partition format {fmt!r} (use .json or .npz)")
+    with atomic_output(path) as f:
+        f.write(data)
