@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Benchmark of `gdmesh generate`: 10^5 discs at 45 % area fraction.
 
-    python benchmarks/bench_generate.py [--n 100000] [--peer-n 10000] [--repeat 3] [--full-peer]
+    python benchmarks/bench_generate.py [--n 100000] [--peer-n N] [--repeat 3] [--peer-repeat 1]
 
 Setting: radii uniform in [0.8, 1.2], RSA (``--fraction 0.45``) in a square
 box sized so that the fraction takes about N discs:
@@ -12,10 +12,10 @@ Figures printed:
 * gdmesh, library call (``gdmesh.generate.generate``): best of ``--repeat``;
 * gdmesh, the command line end to end (a fresh interpreter, CSV written);
 * a naive peer: the textbook sequential RSA in pure Python with a dict grid
-  hash (one trial at a time, same radii sorted large to small, same box), run
-  at ``--peer-n`` discs; gdmesh is run at the same N for a like-for-like ratio,
-  and the peer's time is extrapolated linearly to N (RSA at a fixed fraction
-  costs O(N) trials). ``--full-peer`` runs the peer at N itself instead.
+  hash (one trial at a time, same radii sorted large to small, same box), at
+  ``--peer-n`` discs (default: N; it takes several seconds at 10^5), and the
+  ratio to gdmesh at the same N. Not extrapolated: the peer scales worse than
+  linearly (about 0.2 s at 10^4, 5 s at 10^5 on the development machine).
 
 The target of issue 5 is < 10 s for 10^5 discs at 45 %.
 """
@@ -87,25 +87,29 @@ def time_gdmesh(n: int, repeat: int):
     return best, inc, box
 
 
-def time_peer(n: int, box: Box):
+def time_peer(n: int, box: Box, repeat: int):
     # the same kind of radii: drawn until the fraction is reached, sorted large to small
     rng = np.random.default_rng(1)
     target = FRACTION * box.area
     r = rng.uniform(RMIN, RMAX, int(1.2 * n) + 100)
-    r = r[: int(np.searchsorted(np.cumsum(np.pi * r**2), target)) + 1]
-    t = time.perf_counter()
-    placed, trials = peer_rsa(np.sort(r)[::-1].tolist(), box, seed=1)
-    return time.perf_counter() - t, placed, trials
+    r = np.sort(r[: int(np.searchsorted(np.cumsum(np.pi * r**2), target)) + 1])[::-1].tolist()
+    best = math.inf
+    for _ in range(repeat):
+        t = time.perf_counter()
+        placed, trials = peer_rsa(r, box, seed=1)
+        best = min(best, time.perf_counter() - t)
+    return best, placed, trials
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=float, default=1e5, help="discs (about) for the main figure")
-    ap.add_argument("--peer-n", type=float, default=1e4, help="discs for the naive peer")
-    ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--full-peer", action="store_true", help="run the peer at --n too (slow)")
+    ap.add_argument("--peer-n", type=float, default=None, help="discs for the naive peer (default: --n)")
+    ap.add_argument("--repeat", type=int, default=3, help="best of this many gdmesh runs")
+    ap.add_argument("--peer-repeat", type=int, default=1, help="best of this many peer runs")
     a = ap.parse_args(argv)
-    n, peer_n = int(a.n), int(a.n if a.full_peer else a.peer_n)
+    n = int(a.n)
+    peer_n = n if a.peer_n is None else int(a.peer_n)
     print(f"# python {sys.version.split()[0]}, numpy {np.__version__}")
 
     t, inc, box = time_gdmesh(n, a.repeat)
@@ -120,16 +124,15 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         subprocess.run([str(exe), *cmd[1:]], check=True, capture_output=True)
         t_cli = time.perf_counter() - t0
-        print(f"gdmesh CLI end to end: {t_cli:.3f} s ({out.stat().st_size / 1e6:.1f} MB CSV)")
+        print(f"gdmesh CLI end to end (start-up, generate, write): {t_cli:.3f} s "
+              f"({out.stat().st_size / 1e6:.1f} MB CSV)")
         print(f"  command: {' '.join(cmd[:-1])} discs.csv")
 
-    t_same, inc_same, peer_box = time_gdmesh(peer_n, a.repeat)
-    t_peer, placed, trials = time_peer(peer_n, peer_box)
-    print(f"naive peer (pure-Python sequential RSA, dict grid): {placed} discs, {trials} trials: {t_peer:.3f} s")
+    t_same, inc_same, peer_box = (t, inc, box) if peer_n == n else time_gdmesh(peer_n, a.repeat)
+    t_peer, placed, trials = time_peer(peer_n, peer_box, a.peer_repeat)
+    print(f"naive peer (pure-Python sequential RSA, dict grid): {placed} discs, {trials} trials: "
+          f"{t_peer:.3f} s (best of {a.peer_repeat})")
     print(f"gdmesh at the same N ({len(inc_same)} discs): {t_same:.3f} s  ->  speed-up x{t_peer / t_same:.1f}")
-    if peer_n != n:
-        t_extra = t_peer * n / peer_n
-        print(f"peer extrapolated to {n} discs (linear): {t_extra:.1f} s  ->  speed-up x{t_extra / t:.1f}")
     print(f"target: < 10 s for 1e5 discs at 45 %: {'met' if t < 10 else 'NOT met'} ({t:.2f} s)")
     return 0
 

@@ -56,7 +56,8 @@ def test_output_reads_back_to_the_generated_set(tmp_path):
     inc = generate(UNIT, dist, seed=3, n=200)
     for suffix in ("csv", "json"):
         out = tmp_path / f"a.{suffix}"
-        assert run("-n", "200", "--radius", "0.01:0.03", "--box", "0,0,1,1", "--seed", "3", "-o", str(out)).exit_code == 0
+        res = run("-n", "200", "--radius", "0.01:0.03", "--box", "0,0,1,1", "--seed", "3", "-o", str(out))
+        assert res.exit_code == 0
         back = read_inclusions(str(out))
         assert back.box == UNIT
         np.testing.assert_array_equal(back.centres, inc.centres)

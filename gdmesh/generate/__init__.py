@@ -1,10 +1,17 @@
 """Random microstructures: non-overlapping discs in a box, reproducible from a seed.
 
 ``generate()`` draws the radii, sorts them large to small and places them with
-random sequential addition (``rsa``) or, for denser packings, by growth from
-an RSA start (``grow``). The seed feeds ``numpy.random.SeedSequence``; its two
-spawned ``PCG64`` streams give the radii and the positions, so the radii do not
-depend on the placement method and the same arguments give the same discs.
+random sequential addition (module ``rsa``) or, for denser packings, by growth
+from an RSA start (module ``grow``). The seed feeds ``numpy.random.SeedSequence``;
+its two spawned ``PCG64`` streams give the radii and the positions, so the radii
+do not depend on the placement method.
+
+Reproducibility: the same arguments give the same discs, bit for bit, with the
+same versions of gdmesh, numpy and scipy; nothing depends on timing, threads or
+the batch a trial fell into beyond the documented round rule. Uniform and
+bimodal radii placed by RSA use only correctly rounded arithmetic (+ - * and
+comparisons), so they also agree across machines; lognormal radii go through
+exp and the normal quantile, whose last bits may differ between platforms.
 """
 
 from __future__ import annotations
@@ -105,6 +112,9 @@ def _jam_message(method, res, total, box, fraction, wanted, max_attempts) -> str
         return (f"RSA jammed at area fraction {reached:.4f} ({target}): {len(res.radii)} of {total} discs placed, "
                 f"then {max_attempts} trial positions in a row failed. Random sequential addition cannot "
                 f"pass its jamming limit (about 0.547 for equal discs); --method grow packs denser")
+    if res.scale == 0.0:
+        return (f"growth could not start: with gap and margin even the shrunken discs do not fit by RSA "
+                f"({target}); ask for a smaller --gap or --margin, or fewer discs")
     return (f"growth jammed at area fraction {reached:.4f} ({target}), the radii at {res.scale:.4f} of their "
             f"drawn values. Random disc packings jam near 0.84 (less with a gap or a margin); "
             f"ask for a lower fraction")

@@ -31,7 +31,7 @@ from gdmesh.inclusions.model import Box
 
 #: area fraction of the RSA start (comfortably below RSA jamming)
 START = 0.40
-#: first radius growth step (relative), its bounds, and relaxation sweeps per step
+#: radius growth per step (relative): first, largest, and the smallest before declaring a jam
 STEP, STEP_MAX, STEP_MIN = 0.02, 0.1, 1e-3
 #: FIRE: iterations per growth step, time steps, steering; radii inflation of the soft energy
 FIRE_ITERS = 3000

@@ -14,8 +14,9 @@ exactly as if its trials were made one after the other, in order:
    conflicts lie in the 3x3 cells around the trial's cell;
 2. trials that pass are checked against each other (a KD-tree over the round);
    a trial is accepted unless an earlier *accepted* trial of the round
-   conflicts with it or already placed the same disc. That recursive rule is
-   solved by a fixed-point iteration that settles one level of the (acyclic,
+   conflicts with it or already placed the same disc (a disc's later trials
+   in the round are then dropped, not counted). That recursive rule is solved
+   by a fixed-point iteration that settles one level of the (acyclic,
    earlier-to-later) conflict graph per pass.
 
 So the packing is a true sequential addition, reproducible bit for bit from the
@@ -53,7 +54,8 @@ class RsaResult:
     """Placed discs (acceptance order) and the bookkeeping worth reporting.
 
     centres (M, 2), radii (M,), order (M,) index of each placed disc in the
-    input radii; jammed is True when RSA gave up before placing all discs.
+    input radii; attempts is the number of trials made; jammed is True when
+    RSA gave up before placing all discs.
     """
 
     centres: np.ndarray

@@ -39,11 +39,17 @@ class DiscHull:
         return c[:, None, :] + r[:, None, None] * u
 
     def area(self, centres, radii) -> float:
-        """Exact area, by the boundary integral of (x dy - y dx) / 2."""
+        """Exact area, by the boundary integral of (x dy - y dx) / 2.
+
+        Taken about the mean of the hull's centres: about the origin, coordinates
+        far from it (an offset of 1e5) would cancel away most of the digits.
+        """
         c, r = centres[self.sites], radii[self.sites]
+        c = c - c.mean(axis=0)
         a, b = self.theta[:, 0], self.theta[:, 1]
         arcs = r * r * (b - a) + r * c[:, 0] * (np.sin(b) - np.sin(a)) - r * c[:, 1] * (np.cos(b) - np.cos(a))
-        p = self.points(centres, radii)
+        u = np.stack([np.cos(self.theta), np.sin(self.theta)], axis=-1)
+        p = c[:, None, :] + r[:, None, None] * u
         start, end = p[:, 0], p[:, 1]
         nxt = np.roll(start, -1, axis=0)
         segments = end[:, 0] * nxt[:, 1] - end[:, 1] * nxt[:, 0]
@@ -82,7 +88,7 @@ def disc_hull(centres, radii) -> DiscHull:
     # start at direction 0 with the disc that wins just after it
     h0 = c[:, 0] + r
     top = np.flatnonzero(h0 >= h0.max() - 1e-12 * (np.abs(h0).max() + 1))
-    a = int(top[np.argmax(c[top, 1])])
+    a = start = int(top[np.argmax(c[top, 1])])
     theta, sites, arcs = 0.0, [], []
     for _ in range(4 * m + 8):  # each disc holds at most 2m arcs in theory; m+4 is typical
         d = c - c[a]
@@ -97,17 +103,18 @@ def disc_hull(centres, radii) -> DiscHull:
         ahead = dist[tied] * np.sin(w[tied])  # distance along the tangent line
         k = int(tied[np.argmin(ahead)])
         end = theta + max(best, 0.0)
-        if end >= TWO_PI:
-            sites.append(a)
-            arcs.append((theta, TWO_PI))
+        if end >= TWO_PI - 1e-9 and (k == start or end > TWO_PI + 1e-9):
+            # back at the start (discs tied at direction 0 come just before it)
+            if a == start:
+                arcs[0] = (theta - TWO_PI, arcs[0][1])
+            else:
+                sites.append(a)
+                arcs.append((theta, min(end, TWO_PI)))
+                arcs[0] = (min(end, TWO_PI) - TWO_PI, arcs[0][1])
             break
         sites.append(a)
         arcs.append((theta, end))
         a, theta = k, end
     else:
         raise RuntimeError("disc hull walk did not close")
-    sites, arcs = np.array(sites), np.array(arcs)
-    if len(sites) > 1 and sites[0] == sites[-1]:  # the arc through direction 0 was cut in two
-        arcs[0, 0] = arcs[-1, 0] - TWO_PI
-        sites, arcs = sites[:-1], arcs[:-1]
-    return DiscHull(cand[sites], arcs)
+    return DiscHull(cand[np.array(sites)], np.array(arcs))

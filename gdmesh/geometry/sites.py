@@ -83,20 +83,25 @@ class Sites:
         return d
 
     def project(self, x: np.ndarray, site: np.ndarray) -> np.ndarray:
-        """Nearest point of each site to x (x outside the site)."""
+        """Nearest point of each site to x (x outside the site); broadcasts x (..., 2) with site (...)."""
         site = np.asarray(site)
-        is_disc = (site < self.n_discs)[..., None]
-        di = np.where(site < self.n_discs, site, 0)
-        c, r = self.centres[di], self.radii[di]
-        v = x - c
-        norm = np.linalg.norm(v, axis=-1, keepdims=True)
-        disc_p = c + r[..., None] * v / np.where(norm > 0, norm, 1.0)
-        if not len(self.offsets):
-            return disc_p
-        wi = np.where(site < self.n_discs, 0, site - self.n_discs)
-        n, b = self.normals[wi], self.offsets[wi]
-        wall_p = x - (np.einsum("...k,...k->...", x, n) - b)[..., None] * n
-        return np.where(is_disc, disc_p, wall_p)
+        shape = np.broadcast_shapes(x.shape[:-1], site.shape)
+        xf = np.broadcast_to(x, shape + (2,)).reshape(-1, 2)
+        sf = np.broadcast_to(site, shape).reshape(-1)
+        out = np.empty_like(xf)
+        disc = sf < self.n_discs
+        d = np.flatnonzero(disc) if len(self.offsets) else slice(None)
+        c, r = self.centres[sf[d]], self.radii[sf[d]]
+        v = xf[d] - c
+        norm = np.sqrt(v[:, 0] ** 2 + v[:, 1] ** 2)
+        out[d] = c + (r / np.where(norm > 0, norm, 1.0))[:, None] * v
+        if len(self.offsets):
+            w = np.flatnonzero(~disc)
+            n = self.normals[sf[w] - self.n_discs]
+            xw = xf[w]
+            h = xw[:, 0] * n[:, 0] + xw[:, 1] * n[:, 1] - self.offsets[sf[w] - self.n_discs]
+            out[w] = xw - h[:, None] * n
+        return out.reshape(shape + (2,))
 
     def parameter(self, p: np.ndarray, site: np.ndarray) -> np.ndarray:
         """The boundary parameter s of points p lying on the sites (see module doc)."""

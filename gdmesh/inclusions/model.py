@@ -41,6 +41,7 @@ class InclusionSet:
     box            the domain box, or None for the convex hull of the inclusions
     source         the file name used in messages ("<stdin>" for standard input)
     locate         maps an inclusion index to "file:line" / "file: inclusions[k]"
+    box_where      the place of the box in messages ("file:line" / "file: domain.box")
     """
 
     centres: np.ndarray
@@ -50,6 +51,7 @@ class InclusionSet:
     box: Box | None = None
     source: str = "<memory>"
     locate: callable = field(default=None, repr=False)
+    box_where: str | None = None
 
     def __post_init__(self):
         self.centres = np.ascontiguousarray(self.centres, dtype=np.float64).reshape(-1, 2)
@@ -75,9 +77,9 @@ class InclusionSet:
     def materials(self) -> np.ndarray:
         return np.asarray(self.material_names, dtype=object)[self.material_ids]
 
-    def with_box(self, box: Box | None) -> "InclusionSet":
+    def with_box(self, box: Box | None, box_where: str | None = None) -> "InclusionSet":
         return InclusionSet(self.centres, self.radii, self.material_ids, self.material_names,
-                            box, self.source, self.locate)
+                            box, self.source, self.locate, box_where)
 
     def bounds(self) -> tuple[float, float, float, float]:
         """Bounding box of the inclusions themselves."""

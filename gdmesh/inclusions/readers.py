@@ -13,6 +13,7 @@ import json
 import math
 import re
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -55,7 +56,10 @@ def read_inclusions(path: str, fmt: str | None = None) -> InclusionSet:
             raise InputError(f"{source}: no such file")
         if p.is_dir():
             raise InputError(f"{source}: is a directory, not an inclusion file")
-        data = p.read_bytes()
+        try:
+            data = p.read_bytes()
+        except OSError as exc:
+            raise InputError(f"{source}: cannot read the file ({exc.strerror or exc})") from None
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -88,6 +92,7 @@ def _data_lines(text: str):
 
 
 BOX_COMMENT = re.compile(r"^\s*#\s*box\s*:\s*(.*)$", re.IGNORECASE)
+BLANKISH = re.compile(r"^[^\S\n]+(?=#|$)", re.MULTILINE)  # the spaces of a blank line or before a comment
 
 
 def _read_csv(text: str, source: str) -> InclusionSet:
@@ -95,7 +100,7 @@ def _read_csv(text: str, source: str) -> InclusionSet:
     header_line, header = next(rows, (None, None))
     if header is None:
         raise InputError(f"{source}: no header row (only comments and blank lines)")
-    box = _csv_box(text, source, header_line)
+    box, box_where = _csv_box(text, source, header_line)
     columns = [h.lower() for h in header]
     shape = next((s for s, cols in CSV_SHAPES.items() if set(cols) <= set(columns)), None)
     if shape is None:
@@ -110,7 +115,6 @@ def _read_csv(text: str, source: str) -> InclusionSet:
     if len(set(columns)) != len(columns):
         raise InputError(f"{source}:{header_line}: a column is named twice")
     numeric = [columns.index(c) for c in CSV_SHAPES[shape]]
-    has_material = "material" in columns
 
     def locate(i: int) -> str:
         for k, (number, _) in enumerate(_data_lines(text)):
@@ -118,36 +122,57 @@ def _read_csv(text: str, source: str) -> InclusionSet:
                 return f"{source}:{number}"
         return f"{source}: row {i + 1}"
 
-    body = "\n".join(text.split("\n")[header_line:])
+    start = 0
+    for _ in range(header_line):  # the body: everything after the header line
+        start = text.find("\n", start) + 1 or len(text)
+    body = text[start:]
     try:
-        with np.errstate(all="ignore"):
-            values = np.loadtxt(io.StringIO(body), delimiter=",", comments="#", usecols=numeric,
-                                ndmin=2, dtype=np.float64, encoding=None)
-            if values.shape[0]:
-                _check_column_count(body, len(columns))
-            names = None
-            if has_material and values.shape[0]:
-                names = np.loadtxt(io.StringIO(body), delimiter=",", comments="#",
-                                   usecols=[columns.index("material")], dtype=str, ndmin=1)
-                names = np.char.strip(names)
-    except (ValueError, IndexError):
-        _locate_csv_error(text, source, columns, numeric)
-        raise  # the slow pass always finds the error; this is only a safety net
+        values, names = _parse_rows(body, columns, numeric)
+    except (ValueError, IndexError) as exc:
+        # np.loadtxt skips empty lines and lines starting with "#", but not a line of
+        # spaces or an indented comment: empty those, and try once more
+        cleaned = BLANKISH.sub("", body)
+        try:
+            if cleaned == body:
+                raise exc
+            values, names = _parse_rows(cleaned, columns, numeric)
+        except (ValueError, IndexError) as exc2:
+            _locate_csv_error(text, source, columns, numeric)
+            # the slow pass finds every error the fast path can meet; this is only a safety net
+            raise InputError(f"{source}: cannot read the rows ({exc2})") from None
     if values.shape[0] == 0:
         raise InputError(f"{source}: no inclusions after the header")
     if names is not None and np.any(names == ""):
         raise InputError(f"{locate(int(np.flatnonzero(names == '')[0]))}: empty material name")
     ids_names = material_index(names) if names is not None else ((DEFAULT_MATERIAL,), np.zeros(len(values), np.int32))
-    return InclusionSet(values[:, :2], values[:, 2], ids_names[1], ids_names[0], box, source, locate)
+    return InclusionSet(values[:, :2], values[:, 2], ids_names[1], ids_names[0], box, source, locate,
+                        box_where)
 
 
-def _csv_box(text: str, source: str, header_line: int) -> Box | None:
-    """A comment "# box: x0,y0,x1,y1" before the header gives the domain box."""
-    for number, line in enumerate(text.split("\n")[: header_line - 1], start=1):
+def _parse_rows(body: str, columns: list[str], numeric: list[int]):
+    """The fast path: (values (M, 3), material names or None); ValueError if anything is off."""
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # "input contained no data": reported by the caller
+        values = np.loadtxt(io.StringIO(body), delimiter=",", comments="#", usecols=numeric,
+                            ndmin=2, dtype=np.float64, encoding=None)
+        names = None
+        if "material" in columns and values.shape[0]:
+            names = np.loadtxt(io.StringIO(body), delimiter=",", comments="#",
+                               usecols=[columns.index("material")], dtype=str, ndmin=1)
+            names = np.char.strip(names)
+        if values.shape[0]:
+            _check_column_count(body, len(columns), values.shape[0])
+    return values, names
+
+
+def _csv_box(text: str, source: str, header_line: int) -> tuple[Box | None, str | None]:
+    """A comment "# box: x0,y0,x1,y1" before the header gives the domain box
+    (and the place that names it in messages)."""
+    for number, line in enumerate(text.split("\n", header_line - 1)[: header_line - 1], start=1):
         match = BOX_COMMENT.match(line)
         if match:
-            return parse_box(match.group(1), f"{source}:{number}")
-    return None
+            return parse_box(match.group(1), f"{source}:{number}"), f"{source}:{number}"
+    return None, None
 
 
 def parse_box(text: str, where: str) -> Box:
@@ -162,8 +187,16 @@ def parse_box(text: str, where: str) -> Box:
     return Box(*values)
 
 
-def _check_column_count(body: str, ncols: int):
-    # np.loadtxt with usecols tolerates extra columns: count the separators too
+def _check_column_count(body: str, ncols: int, nrows: int):
+    """np.loadtxt with usecols tolerates extra columns: count the separators too.
+
+    Called after loadtxt succeeded on every column, so no row has fewer than
+    ncols - 1 separators; then the total count is exact iff every row's is.
+    """
+    if "#" not in body:
+        if body.count(",") != (ncols - 1) * nrows:
+            raise ValueError("wrong column count")
+        return
     counts = np.array([line.split("#", 1)[0].count(",") for line in body.splitlines()
                        if line.split("#", 1)[0].strip()])
     if np.any(counts != ncols - 1):
@@ -178,11 +211,20 @@ def _locate_csv_error(text: str, source: str, columns: list[str], numeric: list[
             raise InputError(f"{source}:{number}: expected {len(columns)} columns "
                              f"({','.join(columns)}), found {len(fields)}")
         for k in numeric:
-            try:
-                float(fields[k])
-            except ValueError:
+            if not _is_number(fields[k]):
                 raise InputError(f"{source}:{number}: column {columns[k]!r}: "
-                                 f"{fields[k]!r} is not a number") from None
+                                 f"{fields[k]!r} is not a number")
+
+
+def _is_number(field: str) -> bool:
+    """The float syntax np.loadtxt accepts (Python's float() also takes "1_0" and non-ASCII digits)."""
+    if not field.isascii() or "_" in field:
+        return False
+    try:
+        float(field)
+    except ValueError:
+        return False
+    return True
 
 
 # ---------------------------------------------------------------- JSON
@@ -192,6 +234,8 @@ def _read_json(text: str, source: str) -> InclusionSet:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
         raise InputError(f"{source}:{exc.lineno}:{exc.colno}: invalid JSON: {exc.msg}") from None
+    except (ValueError, RecursionError) as exc:  # an integer of > 4300 digits; nesting too deep
+        raise InputError(f"{source}: invalid JSON: {str(exc).split(';')[0]}") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("inclusions"), list):
         raise InputError(f"{source}: expected an object with a list \"inclusions\"")
     items = doc["inclusions"]
@@ -225,13 +269,17 @@ def _read_json(text: str, source: str) -> InclusionSet:
                 raise InputError(f"{source}: domain.box: expected [[x0, y0], [x1, y1]]")
             lo, hi = _point(b[0], f"{source}: domain.box[0]"), _point(b[1], f"{source}: domain.box[1]")
             box = Box(lo[0], lo[1], hi[0], hi[1])
-    return InclusionSet(centres, radii, ids, names, box, source, lambda i: f"{source}: inclusions[{i}]")
+    return InclusionSet(centres, radii, ids, names, box, source, lambda i: f"{source}: inclusions[{i}]",
+                        f"{source}: domain.box")
 
 
 def _number(value, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise InputError(f"{where}: {value!r} is not a number")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # a JSON integer beyond the float range
+        raise InputError(f"{where}: an integer too large for a float") from None
     if not math.isfinite(value):
         raise InputError(f"{where}: {value} is not a finite number")
     return value

@@ -95,7 +95,7 @@ def validate(inc: InclusionSet, box_where: str | None = None) -> Validation:
     touching_box = np.empty(0, np.int64)
     if inc.box is not None:
         b = inc.box
-        validate_box(b, box_where or f"{inc.source}: domain.box")
+        validate_box(b, box_where or inc.box_where or f"{inc.source}: box")
         tol = gap_tolerance(r, scale)
         # gaps to the four sides, in the site order bottom, right, top, left
         side_gap = np.stack([c[:, 1] - r - b.y0, b.x1 - c[:, 0] - r, b.y1 - c[:, 1] - r, c[:, 0] - r - b.x0], axis=1)

@@ -21,6 +21,10 @@ def inclusions_to_csv(inc: InclusionSet) -> str:
         lines.insert(0, f"# box: {b.x0!r},{b.y0!r},{b.x1!r},{b.y1!r}")
     xs, ys, rs = ([repr(t) for t in v.tolist()] for v in (inc.centres[:, 0], inc.centres[:, 1], inc.radii))
     if with_material:
+        for name in inc.material_names:  # the reader would cut or strip these: refuse, never corrupt
+            if "," in name or "#" in name or name != name.strip() or "\n" in name or "\r" in name:
+                raise ValueError(f"material name {name!r} cannot be written to CSV "
+                                 "(a ',', '#', line break or surrounding space): write JSON")
         names = inc.materials
         lines += [f"{x},{y},{r},{m}" for x, y, r, m in zip(xs, ys, rs, names)]
     else:

@@ -78,14 +78,33 @@ def _candidates(tree, sites, discs, k, extra):
     n = sites.n_discs
     k = min(k, n - 1)
     if k > 0:
-        dist, idx = tree.query(sites.centres[discs], k + 1)
+        dist, idx = tree.query(sites.centres[discs], k + 1, workers=-1)
         cand = idx[:, 1:]
         bound = dist[:, -1] - sites.radii[discs] - sites.radii.max()
         if k == n - 1:
             bound = np.full(len(discs), np.inf)
     else:
         cand, bound = np.zeros((len(discs), 0), np.int64), np.full(len(discs), np.inf)
-    return np.concatenate([cand, extra[discs]], axis=1), bound
+    extra = extra[discs]
+    if sites.box is not None and extra.shape[1]:
+        # a box side farther than any disc left out cannot matter either (its gap >= bound >= 2 reach)
+        side = extra - n
+        gap = (np.einsum("mk,mk->m", sites.centres[discs][:, None, :].repeat(side.shape[1], 1).reshape(-1, 2),
+                         sites.normals[side].reshape(-1, 2)).reshape(side.shape)
+               - sites.offsets[side] - sites.radii[discs][:, None])
+        extra = np.where(gap < bound[:, None], extra, -1)
+    return np.concatenate([cand, extra], axis=1), bound
+
+
+def _walk_compact(sites, discs, cand, hull_mode):
+    """Walk rows grouped by their number of candidates, each group trimmed to it."""
+    cand = -np.sort(-cand, axis=1)  # valid entries (>= 0) first, -1 padding last
+    width = (cand >= 0).sum(axis=1)
+    parts = []
+    for w in np.unique(width):
+        rows = np.flatnonzero(width == w)
+        parts.append(walk(sites, discs[rows], cand[rows, :max(w, 1)], hull_mode, max_steps=2 * int(w) + 16))
+    return WalkResult(*(np.concatenate([getattr(p, f) for p in parts]) for f in WalkResult.__dataclass_fields__))
 
 
 def _ball_candidates(tree, sites, discs, reach, extra):
@@ -119,7 +138,7 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128)):
         if required:
             add = _pad([sorted(required.get(int(d), ())) for d in todo])
             cand = np.concatenate([cand, add], axis=1)
-        new = walk(sites, todo, cand, hull_mode=hull is not None, max_steps=2 * cand.shape[1] + 16)
+        new = _walk_compact(sites, todo, cand, hull_mode=hull is not None)
         if res is None:
             res = new
         else:
@@ -190,6 +209,20 @@ def _codes(triples, v):
     return (t[:, 0] * v + t[:, 1]) * v + t[:, 2]
 
 
+def _sorted_unique(x):
+    """np.unique by sorting (numpy's hash-based unique is slow on large int arrays)."""
+    x = np.sort(x)
+    return x[np.r_[True, x[1:] != x[:-1]]] if len(x) else x
+
+
+def _sorted_counts(sorted_x):
+    """Unique values and counts of an already sorted array."""
+    if not len(sorted_x):
+        return sorted_x, np.zeros(0, np.int64)
+    start = np.flatnonzero(np.r_[True, sorted_x[1:] != sorted_x[:-1]])
+    return sorted_x[start], np.diff(np.r_[start, len(sorted_x)])
+
+
 def _unconfirmed(sites, res, hull) -> dict:
     """Discs whose vertices (or hull edges) their neighbours do not confirm: disc -> sites to add."""
     n, v = sites.n_discs, sites.n_sites
@@ -198,8 +231,8 @@ def _unconfirmed(sites, res, hull) -> dict:
     # which corner of the canonical triple found it; each disc corner must find it once
     finder = res.vertex_sites[:, 0]
     corner = np.argmax(tri == finder[:, None], axis=1)
-    found = np.unique(codes * 3 + corner)
-    keys, counts = np.unique(found // 3, return_counts=True)
+    found = _sorted_unique(codes * 3 + corner)
+    keys, counts = _sorted_counts(found // 3)
     key_sites = np.stack([keys // (v * v), (keys // v) % v, keys % v], 1)
     expected = (key_sites < n).sum(axis=1)
     need: dict = {}
@@ -296,7 +329,12 @@ def assemble_triangles(sites, res) -> dict:
         ties = np.concatenate([ties, np.ones(len(s3), bool)])  # cheap: at most four
     tri = _canonical(triples)
     codes = _codes(tri, v)
-    uniq, first, inverse = np.unique(codes, return_index=True, return_inverse=True)
+    order = np.argsort(codes, kind="stable")
+    new_key = np.r_[True, codes[order][1:] != codes[order][:-1]] if len(codes) else np.zeros(0, bool)
+    first = order[new_key]
+    uniq = codes[first]
+    inverse = np.empty(len(codes), np.int64)
+    inverse[order] = np.cumsum(new_key) - 1
     tie_u = np.zeros(len(uniq), bool)
     tie_u[inverse[ties]] = True
     count = np.bincount(inverse, minlength=len(uniq)).astype(float)
@@ -339,7 +377,7 @@ def assemble_triangles(sites, res) -> dict:
         split = np.where(split >= 0, remap[np.maximum(split, 0)], -1)
         split_lists = [split_lists[i] for i in range(len(split_lists))]
     # a deterministic order: by the sorted site triple
-    order = np.lexsort((centre[:, 1], centre[:, 0], *np.sort(tsites, axis=1).T[::-1]))
+    order = np.argsort(_codes(_canonical(tsites), v), kind="stable")
     tsites, centre, radius, split = tsites[order], centre[order], radius[order], split[order]
     points = sites.project(centre[:, None, :], tsites)
     indptr = np.concatenate([[0], np.cumsum([len(p) for p in split_lists])]).astype(np.int64)
@@ -372,9 +410,16 @@ def assemble_channels(sites, tri, hull, events) -> dict:
     # tie at one point (a fanned polygon): order by the previous site's touching point around the centre
     u_self = touch - cen[t_idx]
     u_prev = pts[t_idx, (pos + 1) % 3] - cen[t_idx]
-    tie = np.mod(np.arctan2(u_prev[:, 1], u_prev[:, 0]) - np.arctan2(u_self[:, 1], u_self[:, 0]), TWO_PI)
-    order = np.lexsort((tie, param, site))
-    site, prev, nxt, param, t_idx = site[order], prev[order], nxt[order], param[order], t_idx[order]
+    order = np.argsort(param, kind="stable")
+    order = order[np.argsort(site[order], kind="stable")]
+    same = np.flatnonzero((site[order][1:] == site[order][:-1]) & (param[order][1:] == param[order][:-1]))
+    if len(same):
+        # ties at one point (a fanned polygon): by the previous site's touching point around the centre
+        run = np.unique(np.concatenate([same, same + 1]))
+        tie = np.mod(np.arctan2(u_prev[:, 1], u_prev[:, 0]) - np.arctan2(u_self[:, 1], u_self[:, 0]), TWO_PI)
+        sub = order[run]
+        order[run] = sub[np.lexsort((tie[sub], param[sub], site[sub]))]
+    site, prev, nxt, param, t_idx, pos = site[order], prev[order], nxt[order], param[order], t_idx[order], pos[order]
     m = len(site)
     start = np.flatnonzero(np.r_[True, site[1:] != site[:-1]]) if m else np.zeros(0, np.int64)
     size = np.diff(np.r_[start, m]).astype(np.int64)
@@ -421,12 +466,7 @@ def assemble_channels(sites, tri, hull, events) -> dict:
     rows.append((a, p_, np.full(len(o), -1), t_idx[succ[o]], alpha_i, beta_i))
     ca, cb, c0, c1, al, be = (np.concatenate(x) for x in zip(*rows))
     mine = _preferred(ca, cb, n)
-    theirs = ~mine
-    # the two emissions of a channel must agree
-    key_mine = np.stack([ca[mine], cb[mine], c0[mine], c1[mine]], 1)
-    key_theirs = np.stack([cb[theirs], ca[theirs], c1[theirs], c0[theirs]], 1)
-    agree = len(key_mine) == len(key_theirs) and np.array_equal(
-        key_mine[np.lexsort(key_mine.T[::-1])], key_theirs[np.lexsort(key_theirs.T[::-1])])
+    agree = _twins_agree(t_idx, pos, succ, joined)
     ca, cb, c0, c1, al, be = ca[mine], cb[mine], c0[mine], c1[mine], al[mine], be[mine]
     # channels with no triangle at all: both ends on the hull (collinear discs, N = 2)
     if hull is not None and len(hull.sites) > 1:
@@ -446,8 +486,6 @@ def assemble_channels(sites, tri, hull, events) -> dict:
             ca, cb = np.concatenate([ca, fa]), np.concatenate([cb, fb])
             c0, c1 = np.concatenate([c0, -np.ones(len(fa), int)]), np.concatenate([c1, -np.ones(len(fa), int)])
             al, be = np.concatenate([al, phi - w]), np.concatenate([be, phi + w])
-    order = np.lexsort((al, c1, c0, cb, ca))
-    ca, cb, c0, c1, al, be = (x[order] for x in (ca, cb, c0, c1, al, be))
     channel_sites = np.stack([ca, cb], 1).astype(np.int64)
     channel_range = np.stack([al, be], 1)
     pa0, pb0 = channel_points(sites, ca, cb, al)
@@ -475,6 +513,29 @@ def assemble_channels(sites, tri, hull, events) -> dict:
     return dict(channel_sites=channel_sites, channel_triangles=np.stack([c0, c1], 1).astype(np.int64),
                 channel_range=channel_range, channel_corners=corners, triangle_channels=tri_ch,
                 site_channels_indptr=indptr, site_channels=site_ch, consistent=consistent)
+
+
+def _twins_agree(t_idx, pos, succ, joined) -> bool:
+    """Both sites of every channel see it: the pair (T_a -> T_b) around site s
+    with edge site e must be the pair (T_b -> T_a) around e, and an open end
+    around s an open end around e (checked by position, no sorting)."""
+    m = len(t_idx)
+    if not m:
+        return True
+    at = np.empty(m, np.int64)
+    at[t_idx * 3 + pos] = np.arange(m)  # sorted position of each (triangle, corner)
+    pred = np.empty(m, np.int64)
+    pred[succ] = np.arange(m)
+    ta, pa = t_idx, pos
+    tb, pb = t_idx[succ], pos[succ]
+    # e is the corner after s in T_a ((pos+2)%3) and before s in T_b ((pos+1)%3)
+    e_in_b = at[tb * 3 + (pb + 1) % 3]
+    e_in_a = at[ta * 3 + (pa + 2) % 3]
+    j = joined
+    ok_joined = (succ[e_in_b[j]] == e_in_a[j]).all() and joined[e_in_b[j]].all()
+    o = ~joined
+    ok_open = (~joined[pred[e_in_a[o]]]).all() and (~joined[e_in_b[o]]).all()
+    return bool(ok_joined and ok_open)
 
 
 def _multiset_minus(a, b):

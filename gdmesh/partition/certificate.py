@@ -77,7 +77,7 @@ def worst_empty_violation(part) -> float:
         tree = cKDTree(s.centres)
         k = min(s.n_discs, 8)
         rmax = s.radii.max()
-        d, idx = tree.query(v, k=k)
+        d, idx = tree.query(v, k=k, workers=-1)
         d, idx = d.reshape(T, k), idx.reshape(T, k)
         gap = (d - s.radii[idx]).min(axis=1)
         worst = np.max(t - gap)

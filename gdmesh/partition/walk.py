@@ -26,6 +26,8 @@ All discs walk in lockstep, vectorized; rows that are done drop out.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,22 +64,26 @@ def sinusoids(sites, i, k):
     """(a, b) of site k seen from disc i (broadcast; k may be a box side)."""
     i, k = np.broadcast_arrays(np.asarray(i), np.asarray(k))
     n = sites.n_discs
-    dk = np.where(k < n, k, 0)
-    ci, ri = sites.centres[i], sites.radii[i]
-    d = sites.centres[dk] - ci
-    dr = sites.radii[dk] - ri
-    m = np.einsum("...k,...k->...", d, d) - dr * dr
-    m = np.where(k < n, m, 1.0)
-    a = 2.0 * dr / m
-    b = 2.0 * d / m[..., None]
+    shape = k.shape
+    i, k = i.reshape(-1), k.reshape(-1)
+    a = np.empty(len(k))
+    b = np.empty((len(k), 2))
+    disc = k < n
+    d_ = np.flatnonzero(disc) if len(sites.offsets) else slice(None)
+    ci, ri = sites.centres[i[d_]], sites.radii[i[d_]]
+    d = sites.centres[k[d_]] - ci
+    dr = sites.radii[k[d_]] - ri
+    m = d[:, 0] ** 2 + d[:, 1] ** 2 - dr * dr
+    a[d_] = 2.0 * dr / m
+    b[d_] = (2.0 / m)[:, None] * d
     if len(sites.offsets):
-        wk = np.where(k < n, 0, k - n)
-        nrm = sites.normals[wk]
-        h = np.einsum("...k,...k->...", nrm, ci) - sites.offsets[wk] + ri
-        side = k >= n
-        a = np.where(side, 1.0 / np.where(side, h, 1.0), a)
-        b = np.where(side[..., None], -nrm / np.where(side, h, 1.0)[..., None], b)
-    return a, b
+        w = np.flatnonzero(~disc)
+        nrm = sites.normals[k[w] - n]
+        ci = sites.centres[i[w]]
+        h = ci[:, 0] * nrm[:, 0] + ci[:, 1] * nrm[:, 1] - sites.offsets[k[w] - n] + sites.radii[i[w]]
+        a[w] = 1.0 / h
+        b[w] = -nrm / h[:, None]
+    return a.reshape(shape), b.reshape(shape + (2,))
 
 
 def positive_arc(a, b):
@@ -94,10 +100,20 @@ def _ahead(angle, start):
 
 
 def walk(sites, discs, candidates, hull_mode: bool, max_steps: int | None = None) -> WalkResult:
-    """Walk the cells of ``discs`` (M,) against their ``candidates`` (M, K) (-1 = none)."""
-    chunk = max(1, (1 << 17) // max(candidates.shape[1], 1))  # rows x candidates stays cache-sized
-    parts = [_walk_chunk(sites, discs[s:s + chunk], candidates[s:s + chunk], hull_mode, max_steps)
-             for s in range(0, max(len(discs), 1), chunk)]
+    """Walk the cells of ``discs`` (M,) against their ``candidates`` (M, K) (-1 = none).
+
+    Chunks are independent and run on all cores (numpy releases the GIL); the
+    result does not depend on the number of threads.
+    """
+    chunk = max(1, (1 << 16) // max(candidates.shape[1], 1))  # rows x candidates stays cache-sized
+    starts = range(0, max(len(discs), 1), chunk)
+    job = lambda s: _walk_chunk(sites, discs[s:s + chunk], candidates[s:s + chunk], hull_mode, max_steps)
+    workers = min(os.cpu_count() or 1, len(starts))
+    if workers > 1:
+        with ThreadPoolExecutor(workers) as pool:
+            parts = list(pool.map(job, starts))
+    else:
+        parts = [job(s) for s in starts]
     return WalkResult(*(np.concatenate([getattr(p, f) for p in parts]) for f in WalkResult.__dataclass_fields__))
 
 
@@ -110,7 +126,7 @@ def _walk_chunk(sites, discs, cand, hull_mode, max_steps):
     a = np.where(valid, a, -np.inf)  # never on the envelope
     b = np.where(valid[..., None], b, 0.0)
     # start: the direction of the nearest candidate, where its sinusoid is highest
-    nb = np.hypot(b[..., 0], b[..., 1])
+    nb = np.sqrt(b[..., 0] ** 2 + b[..., 1] ** 2)
     slot = np.argmax(np.where(valid, a + nb, -np.inf), axis=1)
     rows_all = np.arange(m)
     angle = np.arctan2(b[rows_all, slot, 1], b[rows_all, slot, 0])
@@ -120,80 +136,88 @@ def _walk_chunk(sites, discs, cand, hull_mode, max_steps):
     done |= failed
     out_v, out_h = [], []
     rows = rows_all
-    for _ in range(steps):
-        rows = rows[~done[rows]]
-        if not len(rows):
-            break
-        nr = len(rows)
-        ar = np.arange(nr)
-        s, sl = angle[rows], slot[rows]
-        A, B = a[rows], b[rows]
-        aj, bj = A[ar, sl], B[ar, sl]
-        db = B - bj[:, None, :]
-        ndb = np.hypot(db[..., 0], db[..., 1])
-        with np.errstate(invalid="ignore", divide="ignore"):
-            cosw = (aj[:, None] - A) / ndb
-        usable = (np.abs(cosw) <= 1.0 + 1e-12) & (ndb > 0)
-        usable[ar, sl] = False
-        cosw = np.clip(np.where(usable, cosw, 1.0), -1.0, 1.0)
-        sinw = np.sqrt(1.0 - cosw * cosw)
-        ex, ey = db[..., 0] / np.where(ndb > 0, ndb, 1.0), db[..., 1] / np.where(ndb > 0, ndb, 1.0)
-        # u at the takeover: e rotated clockwise by w
-        ux, uy = cosw * ex + sinw * ey, cosw * ey - sinw * ex
-        inv_rho = aj[:, None] + bj[:, None, 0] * ux + bj[:, None, 1] * uy
-        usable &= inv_rho > 0
-        delta = np.where(usable, _ahead(np.arctan2(uy, ux), s[:, None]), np.inf)
-        if delta.shape[1] > 1:
-            two = np.argpartition(delta, 1, axis=1)[:, :2]
-            kk = two[:, 0]
-            d_best = delta[ar, kk]
-            with np.errstate(invalid="ignore"):  # inf - inf where nothing is ahead
-                tie = delta[ar, two[:, 1]] - d_best < TIE_TOL
-        else:
-            kk = np.zeros(nr, np.int64)
-            d_best = delta[:, 0]
-            tie = np.zeros(nr, bool)
-        if hull_mode:
-            phi, w = positive_arc(aj, bj)
-            d_end = _ahead(phi + w, s)
-            to_inf = d_best > d_end
-        else:
-            to_inf = np.zeros(nr, bool)
-        finite = np.isfinite(d_best)
-        vtx = ~to_inf & finite & (acc[rows] + d_best <= TWO_PI)
-        sel = np.flatnonzero(vtx)
-        if len(sel):
-            u = np.stack([ux[sel, kk[sel]], uy[sel, kk[sel]]], 1)
-            rho = 1.0 / inv_rho[sel, kk[sel]]
-            i = discs[rows[sel]]
-            out_v.append((np.stack([i, cand[rows[sel], sl[sel]], cand[rows[sel], kk[sel]]], 1),
-                          sites.centres[i] + rho[:, None] * u, rho - sites.radii[i], tie[sel]))
-        closed = ~to_inf & finite & (acc[rows] + d_best > TWO_PI)
-        slot[rows[vtx]] = kk[vtx]
-        angle[rows[vtx]] = s[vtx] + d_best[vtx]
-        acc[rows[vtx]] += d_best[vtx]
-        stuck = ~to_inf & ~finite  # no event at all: the candidates cannot close the cell
-        failed[rows[stuck]] = True
-        done[rows[closed | stuck]] = True
-        if hull_mode and to_inf.any():
-            sel = np.flatnonzero(to_inf)
-            r_ = rows[sel]
-            s_end = s[sel] + d_end[sel]
-            phi_k, w_k = positive_arc(A[sel], B[sel])
-            d_start = np.where(np.isfinite(A[sel]), _ahead(phi_k - w_k, s_end[:, None]), np.inf)
-            back = np.argmin(d_start, axis=1)
-            d_back = d_start[np.arange(len(sel)), back]
-            i = discs[r_]
-            keep_end = acc[r_] + d_end[sel] <= TWO_PI
-            keep_back = acc[r_] + d_end[sel] + d_back <= TWO_PI
-            out_h.append((np.concatenate([np.stack([i, cand[r_, sl[sel]]], 1)[keep_end],
-                                          np.stack([i, cand[r_, back]], 1)[keep_back]]),
-                          np.concatenate([s_end[keep_end], (s_end + d_back)[keep_back]]),
-                          np.concatenate([np.ones(keep_end.sum(), np.int8), -np.ones(keep_back.sum(), np.int8)])))
-            acc[r_] += d_end[sel] + d_back
-            slot[r_] = back
-            angle[r_] = s_end + d_back
-            done[r_[acc[r_] > TWO_PI]] = True
+    with np.errstate(invalid="ignore", divide="ignore"):  # padding and 'no takeover' entries are masked
+        for _ in range(steps):
+            rows = rows[~done[rows]]
+            if not len(rows):
+                break
+            nr = len(rows)
+            ar = np.arange(nr)
+            s, sl = angle[rows], slot[rows]
+            A, B = a[rows], b[rows]
+            aj, bj = A[ar, sl], B[ar, sl]
+            dbx = B[..., 0] - bj[:, None, 0]
+            dby = B[..., 1] - bj[:, None, 1]
+            ndb2 = dbx * dbx + dby * dby
+            da = aj[:, None] - A
+            # takeover exists where |a_j - a_k| <= |b_k - b_j|
+            usable = da * da <= ndb2 * (1.0 + 2e-12)
+            usable &= ndb2 > 0
+            usable[ar, sl] = False
+            inv = 1.0 / np.sqrt(ndb2)
+            cosw = np.clip(np.where(usable, da * inv, 1.0), -1.0, 1.0)
+            sinw = np.sqrt(1.0 - cosw * cosw) * inv
+            cosw *= inv
+            # u at the takeover: (b_k - b_j) / |.| rotated clockwise by w
+            ux, uy = cosw * dbx + sinw * dby, cosw * dby - sinw * dbx
+            inv_rho = aj[:, None] + bj[:, None, 0] * ux + bj[:, None, 1] * uy
+            # 1/rho at round-off level is a vertex at infinity (collinear equal discs), not a vertex
+            usable &= inv_rho > 1e-10 * np.sqrt(bj[:, 0] ** 2 + bj[:, 1] ** 2)[:, None]
+            delta = np.where(usable, _ahead(np.arctan2(uy, ux), s[:, None]), np.inf)
+            if delta.shape[1] > 1:
+                two = np.argpartition(delta, 1, axis=1)[:, :2]
+                kk = two[:, 0]
+                d_best = delta[ar, kk]
+                tie = delta[ar, two[:, 1]] - d_best < TIE_TOL  # inf - inf: nothing ahead
+            else:
+                kk = np.zeros(nr, np.int64)
+                d_best = delta[:, 0]
+                tie = np.zeros(nr, bool)
+            if hull_mode:
+                phi, w = positive_arc(aj, bj)
+                d_end = _ahead(phi + w, s)
+                to_inf = d_best > d_end
+            else:
+                to_inf = np.zeros(nr, bool)
+            finite = np.isfinite(d_best)
+            vtx = ~to_inf & finite & (acc[rows] + d_best <= TWO_PI)
+            sel = np.flatnonzero(vtx)
+            if len(sel):
+                u = np.stack([ux[sel, kk[sel]], uy[sel, kk[sel]]], 1)
+                rho = 1.0 / inv_rho[sel, kk[sel]]
+                i = discs[rows[sel]]
+                out_v.append((np.stack([i, cand[rows[sel], sl[sel]], cand[rows[sel], kk[sel]]], 1),
+                              sites.centres[i] + rho[:, None] * u, rho - sites.radii[i], tie[sel]))
+            closed = ~to_inf & finite & (acc[rows] + d_best > TWO_PI)
+            slot[rows[vtx]] = kk[vtx]
+            angle[rows[vtx]] = s[vtx] + d_best[vtx]
+            acc[rows[vtx]] += d_best[vtx]
+            stuck = ~to_inf & ~finite  # no event at all: the candidates cannot close the cell
+            failed[rows[stuck]] = True
+            done[rows[closed | stuck]] = True
+            if hull_mode and to_inf.any():
+                sel = np.flatnonzero(to_inf)
+                r_ = rows[sel]
+                s_end = s[sel] + d_end[sel]
+                phi_k, w_k = positive_arc(A[sel], B[sel])
+                d_start = np.where(np.isfinite(A[sel]), _ahead(phi_k - w_k, s_end[:, None]), np.inf)
+                # ties (discs on one tangent line): the one rising fastest comes first
+                first = d_start.min(axis=1)
+                s_b = s_end + np.maximum(first, 0.0)
+                rise = B[sel, :, 0] * -np.sin(s_b)[:, None] + B[sel, :, 1] * np.cos(s_b)[:, None]
+                back = np.argmax(np.where(d_start <= first[:, None] + TIE_TOL, rise, -np.inf), axis=1)
+                d_back = d_start[np.arange(len(sel)), back]
+                i = discs[r_]
+                keep_end = acc[r_] + d_end[sel] <= TWO_PI
+                keep_back = acc[r_] + d_end[sel] + d_back <= TWO_PI
+                out_h.append((np.concatenate([np.stack([i, cand[r_, sl[sel]]], 1)[keep_end],
+                                              np.stack([i, cand[r_, back]], 1)[keep_back]]),
+                              np.concatenate([s_end[keep_end], (s_end + d_back)[keep_back]]),
+                              np.concatenate([np.ones(keep_end.sum(), np.int8), -np.ones(keep_back.sum(), np.int8)])))
+                acc[r_] += d_end[sel] + d_back
+                slot[r_] = back
+                angle[r_] = s_end + d_back
+                done[r_[acc[r_] > TWO_PI]] = True
     failed |= ~done
     if out_v:
         vs, vx, vt, vtie = (np.concatenate(p) for p in zip(*out_v))

@@ -1,0 +1,155 @@
+#!/usr/bin/env python3
+"""Reading and validating 10^6 discs: gdmesh against peers in the same run.
+
+    python benchmarks/bench_read.py [-n 1000000] [--repeat 3] [--seed 0]
+
+Writes N non-overlapping discs (a jittered square lattice, rows shuffled, with
+a ``# box:`` line) to a temporary CSV, then times, best of --repeat:
+
+* ``read_inclusions`` and ``validate`` in-process (what every command does
+  before its real work);
+* ``gdmesh info`` on the file as a subprocess (wall clock, Python start-up and
+  imports included; ``gdmesh --version`` is timed too, to show that part);
+* the peers, on the same file: the csv module with a float() per field (the
+  naive reader) and ``numpy.loadtxt`` alone (the parser gdmesh's fast path is
+  built on, with none of the checks); for validation, ``cKDTree.query_pairs``
+  at twice the largest radius plus an exact gap test on the pairs it returns
+  (the textbook overlap check, right for a narrow radius range only).
+
+Ratios are gdmesh / peer (below 1: gdmesh is faster). Not part of the tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from gdmesh.inclusions import read_inclusions, validate
+
+
+def jittered_lattice(n: int, seed: int):
+    """n discs, one per cell of a unit square lattice, strictly inside their cell."""
+    rng = np.random.default_rng(seed)
+    m = math.ceil(math.sqrt(n))
+    k = np.arange(n)
+    cell = np.column_stack([k % m, k // m]) + 0.5
+    r = rng.uniform(0.2, 0.45, n)
+    room = (0.5 - r)[:, None] * (1 - 1e-6)
+    c = cell + rng.uniform(-1, 1, (n, 2)) * room
+    order = rng.permutation(n)
+    box = (0.0, 0.0, float(m), float(math.ceil(n / m)))
+    return c[order], r[order], box
+
+
+def write_csv(path: Path, c, r, box):
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(f"# box: {box[0]!r},{box[1]!r},{box[2]!r},{box[3]!r}\n# jittered lattice\nx,y,r\n")
+        xyr = np.column_stack([c, r])
+        np.savetxt(f, xyr, fmt="%.17g", delimiter=",")
+
+
+def best(fn, repeat: int):
+    times, out = [], None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return min(times), out
+
+
+def peer_csv_module(path: Path):
+    """The naive reader: csv module, float() per field, lists to arrays."""
+    xs, ys, rs = [], [], []
+    with open(path, newline="", encoding="utf-8") as f:
+        rows = (line for line in f if line.strip() and not line.lstrip().startswith("#"))
+        reader = csv.reader(rows)
+        header = [h.strip().lower() for h in next(reader)]
+        ix, iy, ir = header.index("x"), header.index("y"), header.index("r")
+        for row in reader:
+            xs.append(float(row[ix]))
+            ys.append(float(row[iy]))
+            rs.append(float(row[ir]))
+    return np.column_stack([xs, ys]), np.array(rs)
+
+
+def peer_loadtxt(path: Path):
+    xyr = np.loadtxt(path, delimiter=",", comments="#", skiprows=3, ndmin=2)
+    return xyr[:, :2], xyr[:, 2]
+
+
+def peer_validate(c, r):
+    """query_pairs at 2 r_max, then the exact gap of each returned pair."""
+    pairs = cKDTree(c).query_pairs(2 * r.max(), output_type="ndarray")
+    gaps = np.hypot(*(c[pairs[:, 0]] - c[pairs[:, 1]]).T) - r[pairs].sum(axis=1)
+    return int((gaps < 0).sum())
+
+
+def run_cli(args, repeat: int) -> float:
+    exe = Path(sys.executable).parent / "gdmesh"
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "gdmesh"]
+
+    def once():
+        done = subprocess.run(cmd + args, capture_output=True)
+        if done.returncode != 0:
+            raise SystemExit(f"{' '.join(cmd + args)} failed:\n{done.stderr.decode()}")
+        return done.stdout
+
+    return best(once, repeat)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("-n", type=int, default=1_000_000)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+
+    c, r, box = jittered_lattice(args.n, args.seed)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"discs_{args.n}.csv"
+        t_write = time.perf_counter()
+        write_csv(path, c, r, box)
+        t_write = time.perf_counter() - t_write
+        size = path.stat().st_size
+        print(f"{args.n} discs, {size / 1e6:.1f} MB CSV (written in {t_write:.2f} s), best of {args.repeat}, "
+              f"numpy {np.__version__}, {os.cpu_count()} CPUs")
+
+        t_read, inc = best(lambda: read_inclusions(str(path)), args.repeat)
+        t_val, check = best(lambda: validate(inc), args.repeat)
+        t_csv, (c1, r1) = best(lambda: peer_csv_module(path), args.repeat)
+        t_np, (c2, r2) = best(lambda: peer_loadtxt(path), args.repeat)
+        t_pv, overlaps = best(lambda: peer_validate(c2, r2), args.repeat)
+        for cc, rr in ((c1, r1), (c2, r2)):  # the peers read the same numbers
+            assert np.array_equal(cc, inc.centres) and np.array_equal(rr, inc.radii)
+        assert overlaps == 0 and len(check.touching_pairs) == 0
+        t_start, _ = run_cli(["--version"], args.repeat)
+        t_info, out = run_cli(["info", str(path)], args.repeat)
+        assert f"inclusions:      {args.n}" in out.decode()
+
+    rows = [
+        ("read_inclusions", t_read, [("csv module + float()", t_csv), ("numpy.loadtxt alone", t_np)]),
+        ("validate", t_val, [("cKDTree.query_pairs(2 r_max)", t_pv)]),
+        ("read + validate", t_read + t_val, [("csv module + query_pairs", t_csv + t_pv),
+                                             ("loadtxt + query_pairs", t_np + t_pv)]),
+        ("gdmesh info (subprocess)", t_info, [("gdmesh --version (start-up)", t_start)]),
+    ]
+    print(f"{'gdmesh':28s} {'s':>7s}   {'peer':32s} {'s':>7s}  {'ratio':>6s}")
+    for name, t, peers in rows:
+        for k, (peer, tp) in enumerate(peers):
+            print(f"{name if k == 0 else '':28s} {t if k == 0 else float('nan'):7.3f}   {peer:32s} {tp:7.3f}  "
+                  f"{t / tp:6.2f}".replace("    nan", "       "))
+    print(f"throughput: read {args.n / t_read / 1e6:.2f} M discs/s, validate {args.n / t_val / 1e6:.2f} M discs/s")
+
+
+if __name__ == "__main__":
+    main()

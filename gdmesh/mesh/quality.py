@@ -1,0 +1,149 @@
+"""Checks of a mesh from its node coordinates and cell connectivity alone.
+
+All of them work on plain (kind, conn) blocks in Gmsh node order, so the tests
+apply them to meshes read back from files as well as to built ones.
+- cell_areas: the exact area of each isoparametric cell (boundary integral of
+  its Lagrange edges, Gauss-Legendre, exact for polynomials);
+- jacobian_range: min / max of det J at a lattice of points of each cell
+  (a sampled check; gmsh's minSICN is the rigorous one);
+- conformity: every edge in at most two cells with the same edge nodes, the
+  edges of one cell only on the domain boundary.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from gdmesh.mesh.reference import reference_nodes
+
+_EDGES = {"tri": ((0, 1), (1, 2), (2, 0)), "quad": ((0, 1), (1, 2), (2, 3), (3, 0))}
+
+
+def order_of(kind: str, n_nodes: int) -> int:
+    for p in (1, 2, 3):
+        if len(reference_nodes(kind, p)[1]) == n_nodes:
+            return p
+    raise ValueError(f"no {kind} of {n_nodes} nodes")
+
+
+def edge_columns(kind: str, order: int):
+    """For each edge k: its local columns, corners first, then the edge nodes from corner k."""
+    _, roles = reference_nodes(kind, order)
+    out = []
+    for k, (k0, k1) in enumerate(_EDGES[kind]):
+        out.append([k0, k1] + [c for c, r in enumerate(roles) if r[0] == 1 and r[1] == k])
+    return out
+
+
+def _lagrange_1d(order: int, t: np.ndarray):
+    """Values and derivatives of the line's Lagrange basis (Gmsh order) at t in [-1, 1]."""
+    pts = np.array([-1.0, 1.0] + [-1.0 + 2.0 * j / order for j in range(1, order)])
+    V = np.vander(pts, order + 1, increasing=True)
+    C = np.linalg.inv(V)
+    T = np.vander(t, order + 1, increasing=True)
+    dT = np.zeros_like(T)
+    dT[:, 1:] = T[:, :-1] * np.arange(1, order + 1)
+    return T @ C, dT @ C
+
+
+def cell_areas(nodes: np.ndarray, kind: str, conn: np.ndarray) -> np.ndarray:
+    """Signed area of every cell: 1/2 of the integral of x dy - y dx over its edges."""
+    p = order_of(kind, conn.shape[1])
+    g, w = np.polynomial.legendre.leggauss(p + 2)
+    N, dN = _lagrange_1d(p, g)
+    area = np.zeros(len(conn))
+    for cols in edge_columns(kind, p):
+        xy = nodes[conn[:, cols]]  # (m, p+1, 2)
+        x = np.einsum("qk,mkd->mqd", N, xy)
+        dx = np.einsum("qk,mkd->mqd", dN, xy)
+        area += 0.5 * np.einsum("q,mq->m", w, x[..., 0] * dx[..., 1] - x[..., 1] * dx[..., 0])
+    return area
+
+
+def _monomials(kind, p, x):
+    """Monomials and their derivatives at points x (k, 2)."""
+    if kind == "tri":
+        exps = [(i, j) for i in range(p + 1) for j in range(p + 1 - i)]
+    else:
+        exps = list(itertools.product(range(p + 1), repeat=2))
+    u, v = x[:, 0:1], x[:, 1:2]
+    e = np.array(exps, float)
+    M = u ** e[:, 0] * v ** e[:, 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        Mu = np.where(e[:, 0] > 0, e[:, 0] * u ** np.maximum(e[:, 0] - 1, 0) * v ** e[:, 1], 0.0)
+        Mv = np.where(e[:, 1] > 0, e[:, 1] * u ** e[:, 0] * v ** np.maximum(e[:, 1] - 1, 0), 0.0)
+    return M, Mu, Mv
+
+
+def shape_derivatives(kind: str, order: int, x: np.ndarray):
+    """d N / d(u, v) of the Lagrange basis at reference points x (k, 2): two (k, n) arrays."""
+    ref, _ = reference_nodes(kind, order)
+    V, _, _ = _monomials(kind, order, ref)
+    C = np.linalg.inv(V)
+    _, Mu, Mv = _monomials(kind, order, x)
+    return Mu @ C, Mv @ C
+
+
+def sample_points(kind: str, n: int = 6) -> np.ndarray:
+    t = np.linspace(0.0, 1.0, n + 1)
+    if kind == "tri":
+        return np.array([(a, b) for a in t for b in t if a + b <= 1.0 + 1e-12])
+    t = 2 * t - 1
+    return np.array([(a, b) for a in t for b in t])
+
+
+def jacobian_range(nodes: np.ndarray, kind: str, conn: np.ndarray, n: int = 6):
+    """(min, max) over the sample lattice of det J, per cell (m,) each."""
+    p = order_of(kind, conn.shape[1])
+    du, dv = shape_derivatives(kind, p, sample_points(kind, n))
+    xy = nodes[conn]
+    xu = np.einsum("qk,mkd->mqd", du, xy)
+    xv = np.einsum("qk,mkd->mqd", dv, xy)
+    det = xu[..., 0] * xv[..., 1] - xu[..., 1] * xv[..., 0]
+    return det.min(axis=1), det.max(axis=1)
+
+
+def conformity(blocks, nodes, box=None, tol: float = 1e-9) -> dict:
+    """Edges of all cells of ``blocks`` [(kind, conn), ...]: every edge in one or two cells,
+    a shared edge with identical nodes (in opposite directions), open edges on the box
+    (x0, y0, x1, y1) if given. Returns counts and a list of problems (empty when conforming)."""
+    keys, seqs = [], []
+    for kind, conn in blocks:
+        p = order_of(kind, conn.shape[1])
+        for cols in edge_columns(kind, p):
+            e = conn[:, cols]
+            fwd = e[:, 0] < e[:, 1]
+            inner = e[:, 2:]
+            inner = np.where(fwd[:, None], inner, inner[:, ::-1])
+            seqs.append(np.concatenate([np.sort(e[:, :2], axis=1), inner], axis=1))
+    if not seqs:
+        return {"edges": 0, "interior": 0, "open": 0, "problems": []}
+    width = max(s.shape[1] for s in seqs)
+    if any(s.shape[1] != width for s in seqs):
+        return {"problems": ["cells of different orders"]}
+    allseq = np.concatenate(seqs)
+    pair_u, pair_inv, pair_cnt = np.unique(allseq[:, :2], axis=0, return_inverse=True, return_counts=True)
+    full_u = np.unique(allseq, axis=0)
+    problems = []
+    if len(full_u) != len(pair_u):
+        problems.append(f"{len(full_u) - len(pair_u)} edge(s) with different nodes in their two cells")
+    if np.any(pair_cnt > 2):
+        problems.append(f"{int(np.sum(pair_cnt > 2))} edge(s) in more than two cells")
+    open_pairs = pair_u[pair_cnt == 1]
+    if box is not None and len(open_pairs):
+        x0, y0, x1, y1 = box
+        a, b = nodes[open_pairs[:, 0]], nodes[open_pairs[:, 1]]
+        s = tol * max(x1 - x0, y1 - y0)
+        on = ((np.abs(a[:, 0] - x0) <= s) & (np.abs(b[:, 0] - x0) <= s)) | \
+             ((np.abs(a[:, 0] - x1) <= s) & (np.abs(b[:, 0] - x1) <= s)) | \
+             ((np.abs(a[:, 1] - y0) <= s) & (np.abs(b[:, 1] - y0) <= s)) | \
+             ((np.abs(a[:, 1] - y1) <= s) & (np.abs(b[:, 1] - y1) <= s))
+        if not on.all():
+            problems.append(f"{int(np.sum(~on))} open edge(s) inside the domain")
+    used = np.unique(np.concatenate([c.reshape(-1) for _, c in blocks]))
+    if len(used) != len(nodes):
+        problems.append(f"{len(nodes) - len(used)} node(s) in no cell")
+    return {"edges": int(len(pair_u)), "interior": int(np.sum(pair_cnt == 2)), "open": int(len(open_pairs)),
+            "problems": problems}

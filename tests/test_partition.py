@@ -1,0 +1,799 @@
+"""Tests of the exact generalized Delaunay partition (gdmesh.partition).
+
+Expected values come from the independent brute-force oracle
+(tests/brute_force.py: every triple of sites, every tangent circle, every
+bisector piece), from closed-form geometry written here, or from invariants
+(Euler, areas, empty circles, conformity of the element boundaries) checked
+with code that does not call the package's own checks. The package is used
+only for ``build_partition``, its output arrays, and the documented channel
+map ``gdmesh.geometry.bisector.channel_points``.
+
+The helpers below (``check_structure``, ``match_oracle``, ...) are shared with
+tests/test_partition_degenerate.py.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from collections import Counter
+
+import numpy as np
+import pytest
+from scipy.spatial import ConvexHull, Delaunay, cKDTree
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import brute_force as bf  # noqa: E402
+
+from gdmesh.geometry.bisector import channel_points  # noqa: E402
+from gdmesh.inclusions.model import Box  # noqa: E402
+from gdmesh.partition.build import build_partition  # noqa: E402
+from gdmesh.partition.certificate import channel_areas, triangle_areas  # noqa: E402
+
+SAMPLES = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "samples")
+TWO_PI = 2.0 * math.pi
+SIDE_NORMALS = np.array([[0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [1.0, 0.0]])  # bottom, right, top, left
+
+
+# --------------------------------------------------------------------------
+# Input generators
+# --------------------------------------------------------------------------
+
+def random_discs(rng, n, ratio, lo=0.0, hi=1.0, fill=0.3, gap=0.0, tries=200000):
+    """n non-overlapping discs inside [lo, hi]^2, radii log-uniform over a
+    ``ratio``:1 range (rejection sampling, largest first, returned shuffled)."""
+    L = hi - lo
+    rmax = L * math.sqrt(fill / (math.pi * n)) * 1.2
+    rmax = min(rmax, 0.3 * L)
+    rmin = rmax / ratio
+    radii = np.sort(np.exp(rng.uniform(math.log(rmin), math.log(rmax), n)))[::-1]
+    if n >= 2:  # make the spread exactly ratio:1
+        radii[0], radii[-1] = rmax, rmin
+    centres = []
+    k = 0
+    for _ in range(tries):
+        r = radii[k]
+        c = rng.uniform(lo + r, hi - r, size=2)
+        if all(math.hypot(*(c - c2)) >= r + radii[j] + gap for j, c2 in enumerate(centres)):
+            centres.append(c)
+            k += 1
+            if k == n:
+                perm = rng.permutation(n)
+                return np.array(centres)[perm], radii[perm].copy()
+    raise RuntimeError("could not place the discs")
+
+
+def rsa_discs(rng, n, ratio, L=1.0, fill=0.45, max_rounds=200):
+    """n random non-overlapping discs in [0, L]^2, radii uniform over a
+    ratio:1 range: random sequential addition in vectorized batches (a batch
+    candidate is dropped if it overlaps an accepted disc or an earlier
+    candidate of its batch). ``fill`` sets the radii (the accepted area
+    fraction ends up lower, ~0.75 fill)."""
+    q = 1.0 / ratio
+    rmax = math.sqrt(fill * L * L / (n * math.pi * (1 + q + q * q) / 3))
+    C, R = np.zeros((0, 2)), np.zeros(0)
+    for _ in range(max_rounds):
+        need = n - len(R)
+        if need <= 0:
+            break
+        m = max(4 * need, 64)
+        r = rng.uniform(rmax * q, rmax, m)
+        c = rng.uniform(0.0, 1.0, (m, 2)) * (L - 2 * r[:, None]) + r[:, None]
+        ok = np.ones(m, bool)
+        tree = cKDTree(c)
+        if len(R):
+            dm = tree.sparse_distance_matrix(cKDTree(C), 2 * rmax, output_type="ndarray")
+            bad = dm["v"] < r[dm["i"]] + R[dm["j"]]
+            ok[dm["i"][bad]] = False
+        pr = tree.query_pairs(2 * rmax, output_type="ndarray")
+        if len(pr):
+            d = np.linalg.norm(c[pr[:, 0]] - c[pr[:, 1]], axis=1)
+            ok[pr[d < r[pr[:, 0]] + r[pr[:, 1]]].max(axis=1)] = False
+        idx = np.flatnonzero(ok)[:need]
+        C, R = np.concatenate([C, c[idx]]), np.concatenate([R, r[idx]])
+    if len(R) < n:
+        raise RuntimeError(f"rsa: placed {len(R)} of {n}")
+    return C, R
+
+
+def jittered_lattice(rng, m, L=1.0):
+    """m x m lattice cells of [0, L]^2, a centre jittered by 15 % of the cell
+    in each, radii uniform in 5 %..35 % of the cell (never overlapping)."""
+    h = L / m
+    g = (np.stack(np.meshgrid(np.arange(m), np.arange(m), indexing="ij"), -1).reshape(-1, 2) + 0.5) * h
+    c = g + rng.uniform(-0.15 * h, 0.15 * h, g.shape)
+    r = rng.uniform(0.05 * h, 0.35 * h, len(g))
+    return c, r
+
+
+def read_csv_sample(name):
+    path = os.path.join(SAMPLES, name)
+    data = np.loadtxt(path, delimiter=",", comments="#", skiprows=2)
+    return data[:, :2].copy(), data[:, 2].copy()
+
+
+def bbox(box):
+    """gdmesh Box -> the oracle's ((x0, y0), (x1, y1))."""
+    return None if box is None else ((box.x0, box.y0), (box.x1, box.y1))
+
+
+# --------------------------------------------------------------------------
+# Independent geometry
+# --------------------------------------------------------------------------
+
+def side_offsets(box):
+    return np.array([box.y0, -box.x1, -box.y1, box.x0])
+
+
+def input_scale(centres, radii, box):
+    lo = (centres - radii[:, None]).min(axis=0)
+    hi = (centres + radii[:, None]).max(axis=0)
+    s = float(np.max(hi - lo))
+    if box is not None:
+        s = max(s, box.x1 - box.x0, box.y1 - box.y0)
+    return s
+
+
+def site_distance(x, site, centres, radii, box):
+    """Signed distance from points x (..., 2) to sites (...)."""
+    x = np.asarray(x, float)
+    shape = np.broadcast_shapes(x.shape[:-1], np.shape(site))
+    x = np.broadcast_to(x, shape + (2,))
+    site = np.broadcast_to(np.asarray(site), shape)
+    n = len(radii)
+    di = np.where(site < n, site, 0)
+    d = np.linalg.norm(x - centres[di], axis=-1) - radii[di]
+    if box is not None:
+        wi = np.where(site < n, 0, site - n)
+        wall = np.einsum("...k,...k->...", x, SIDE_NORMALS[wi]) - side_offsets(box)[wi]
+        d = np.where(site < n, d, wall)
+    return d
+
+
+def nearest_site_distance(x, centres, radii, box, tree=None, reach=None):
+    """min over all sites of the distance from each point x (M, 2), exactly
+    (KD-tree over the discs: every disc that could be nearer is checked)."""
+    x = np.atleast_2d(x)
+    m = len(x)
+    n = len(radii)
+    out = np.full(m, np.inf)
+    if n:
+        tree = tree or cKDTree(centres)
+        rmax = radii.max()
+        k = min(n, 16)
+        d, idx = tree.query(x, k=k)
+        d, idx = d.reshape(m, k), idx.reshape(m, k)
+        out = (d - radii[idx]).min(axis=1)
+        if k < n:  # a disc beyond the k-th centre is nearer only if d_k - rmax < best
+            unsure = np.flatnonzero(d[:, -1] - rmax < out)
+            if len(unsure):
+                near = tree.query_ball_point(x[unsure], out[unsure] + rmax)
+                for row, members in zip(unsure, near):
+                    mm = np.asarray(members, int)
+                    out[row] = min(out[row], np.min(np.linalg.norm(centres[mm] - x[row], axis=1) - radii[mm]))
+    if box is not None:
+        out = np.minimum(out, (x @ SIDE_NORMALS.T - side_offsets(box)).min(axis=1))
+    return out
+
+
+def disc_hull_area(centres, radii):
+    """Area of conv(union of discs), exactly, without the package's hull code.
+
+    The cyclic sequence of hull discs is seeded from the convex hull of
+    sampled boundary points and then repaired until every outer tangent of two
+    consecutive hull discs supports all discs; the area is the boundary
+    integral of (x dy - y dx) / 2 over the arcs and tangent segments.
+    """
+    n = len(radii)
+    if n == 1:
+        return math.pi * radii[0] ** 2
+    ang = np.linspace(0.0, TWO_PI, 256, endpoint=False)
+    pts = (centres[:, None, :] + radii[:, None, None] * np.stack([np.cos(ang), np.sin(ang)], -1)).reshape(-1, 2)
+    owner = np.repeat(np.arange(n), len(ang))
+    seq = list(owner[ConvexHull(pts).vertices])  # counterclockwise
+    seq = [s for k, s in enumerate(seq) if s != seq[k - 1]] or seq[:1]
+
+    def tangent(a, b):
+        """Outward normal angle of the outer tangent from disc a to disc b (CCW)."""
+        d = centres[b] - centres[a]
+        w = math.acos(max(-1.0, min(1.0, (radii[a] - radii[b]) / math.hypot(*d))))
+        return math.atan2(d[1], d[0]) - w
+
+    scale = input_scale(centres, radii, None)
+    for _ in range(4 * n + 8):
+        worst, where = 1e-13 * scale, None
+        for k in range(len(seq)):
+            a, b = seq[k], seq[(k + 1) % len(seq)]
+            if a == b:
+                continue
+            th = tangent(a, b)
+            u = np.array([math.cos(th), math.sin(th)])
+            excess = centres @ u + radii - (centres[a] @ u + radii[a])
+            j = int(np.argmax(excess))
+            if excess[j] > worst and j not in (a, b):
+                worst, where = excess[j], (k, j)
+        if where is None:
+            break
+        seq.insert(where[0] + 1, where[1])
+    else:
+        raise RuntimeError("hull repair did not converge")
+    if len(seq) == 1:
+        return math.pi * radii[seq[0]] ** 2
+    h = len(seq)
+    th_out = [tangent(seq[k], seq[(k + 1) % h]) for k in range(h)]
+    area2 = 0.0
+    for k in range(h):
+        a = seq[k]
+        c, r = centres[a], radii[a]
+        t0, t1 = th_out[k - 1], th_out[k]  # arc of a from the incoming to the outgoing tangent
+        delta = (t1 - t0 + 1e-9) % TWO_PI - 1e-9
+        delta = max(delta, 0.0)
+        t1 = t0 + delta
+        area2 += r * r * delta + r * c[0] * (math.sin(t1) - math.sin(t0)) - r * c[1] * (math.cos(t1) - math.cos(t0))
+        b = seq[(k + 1) % h]
+        u = np.array([math.cos(th_out[k]), math.sin(th_out[k])])
+        p, q = c + r * u, centres[b] + radii[b] * u
+        area2 += p[0] * q[1] - p[1] * q[0]
+    return 0.5 * area2
+
+
+def bisector_x(s, a, b, centres, radii, box):
+    """The bisector point of sites a, b whose foot on a has parameter s (gdp.md
+    formulas, written here independently). Returns x (M, 2); inf where the
+    bisector point is at infinity."""
+    s = np.asarray(s, float)
+    a = np.broadcast_to(a, s.shape)
+    b = np.broadcast_to(b, s.shape)
+    n = len(radii)
+    out = np.full(s.shape + (2,), np.inf)
+    for k in range(s.size):
+        sk, ak, bk = float(s.flat[k]), int(a.flat[k]), int(b.flat[k])
+        if ak < n:
+            u = np.array([math.cos(sk), math.sin(sk)])
+            ca, ra = centres[ak], radii[ak]
+            if bk < n:
+                d = ca - centres[bk]
+                dr = radii[bk] - ra
+                num, den = d @ d - dr * dr, 2.0 * (dr - d @ u)
+            else:
+                nb, ob = SIDE_NORMALS[bk - n], side_offsets(box)[bk - n]
+                num, den = nb @ ca - ob + ra, 1.0 - nb @ u
+            if den > 1e-15 * abs(num):
+                out.flat[2 * k:2 * k + 2] = ca + num / den * u
+        else:
+            na, oa = SIDE_NORMALS[ak - n], side_offsets(box)[ak - n]
+            nb, ob = SIDE_NORMALS[bk - n], side_offsets(box)[bk - n]
+            tau = np.array([-na[1], na[0]])
+            foot = sk * tau + oa * na
+            t = (nb @ foot - ob) / (1.0 - na @ nb)
+            out.flat[2 * k:2 * k + 2] = foot + t * na
+    return out
+
+
+# --------------------------------------------------------------------------
+# Structural checks of a partition (independent of its certificate)
+# --------------------------------------------------------------------------
+
+def check_structure(p, centres, radii, box, interior_samples=3, tol=1e-9):
+    """Every invariant of the output arrays that geometry fixes; returns a
+    dict of measured worst errors (for reports).
+
+    tol is the relative tolerance (of the input size) for the vertex and
+    emptiness checks; on-site and conformity checks are to 1e-12.
+    """
+    centres = np.asarray(centres, float).reshape(-1, 2)
+    radii = np.asarray(radii, float)
+    n = len(radii)
+    V = n + (4 if box is not None else 0)
+    T, E = len(p.triangle_sites), len(p.channel_sites)
+    scale = input_scale(centres, radii, box)
+    mag = max(scale, float(np.abs(centres).max()) if n else 0.0,
+              0.0 if box is None else max(abs(box.x0), abs(box.x1), abs(box.y0), abs(box.y1)))
+    on_tol = 1e-12 * mag  # a point computed from coordinates of size mag
+    report = {}
+    assert p.certificate.get("ok") is True, p.certificate
+    assert p.n_sites == V
+
+    # shapes
+    assert p.triangle_sites.shape == (T, 3) and p.triangle_points.shape == (T, 3, 2)
+    assert p.triangle_center.shape == (T, 2) and p.triangle_radius.shape == (T,)
+    assert p.triangle_split.shape == (T,) and p.triangle_channels.shape == (T, 3)
+    assert p.channel_triangles.shape == (E, 2) and p.channel_range.shape == (E, 2)
+    assert p.channel_corners.shape == (E, 4, 2)
+    ts, tc, ct, cs = p.triangle_sites, p.triangle_channels, p.channel_triangles, p.channel_sites
+    if T:
+        assert ts.min() >= 0 and ts.max() < V
+        assert np.all((ts[:, 0] != ts[:, 1]) & (ts[:, 1] != ts[:, 2]) & (ts[:, 0] != ts[:, 2]))
+    if E:
+        assert cs.min() >= 0 and cs.max() < V and np.all(cs[:, 0] != cs[:, 1])
+        assert ct.min() >= -1 and ct.max() < T
+
+    # Euler: V - E + T = 1, 3T + h = 2E (h open ends: hull ends or box corners)
+    h = int(np.sum(ct < 0))
+    assert V - E + T == 1, (V, E, T)
+    assert 3 * T + h == 2 * E, (T, h, E)
+    if box is not None:
+        assert h == 4, "a box has exactly four corner ends"
+
+    # channel a is a disc unless both sites are box sides; ranges ordered
+    both_sides = (cs[:, 0] >= n) & (cs[:, 1] >= n)
+    assert np.all((cs[:, 0] < n) | both_sides)
+    assert np.all(p.channel_range[:, 1] >= p.channel_range[:, 0])
+    if E:
+        assert np.all(ct[both_sides].min(axis=1) >= -1)
+        # a corner end only on two adjacent sides; a disc channel opens only on the hull
+        if box is not None:
+            assert not np.any(ct[~both_sides] < 0), "a disc channel with an open end in a box"
+            corner = ct.min(axis=1) < 0
+            ab = cs[corner] - n
+            assert np.all((ab[:, 0] - ab[:, 1]) % 2 == 1), "corner channel between opposite sides"
+
+    # triangles <-> channels: every side is one end of exactly one channel
+    if T:
+        assert np.all(tc >= 0), "a triangle side with no channel"
+        t_idx = np.repeat(np.arange(T), 3)
+        k_idx = np.tile(np.arange(3), T)
+        e = tc[t_idx, k_idx]
+        side = np.sort(np.stack([ts[t_idx, k_idx], ts[t_idx, (k_idx + 1) % 3]], 1), axis=1)
+        assert np.array_equal(side, np.sort(cs[e], axis=1)), "triangle_channels names a channel of other sites"
+        assert np.all((ct[e, 0] == t_idx) | (ct[e, 1] == t_idx)), "a channel does not end at the triangle naming it"
+        from_tri = Counter(zip(t_idx.tolist(), e.tolist()))
+        ee, kk = np.nonzero(ct >= 0)
+        from_ch = Counter(zip(ct[ee, kk].tolist(), ee.tolist()))
+        assert from_tri == from_ch, "channel ends and triangle sides disagree"
+
+    # site -> channels CSR
+    ind, sc = p.site_channels_indptr, p.site_channels
+    assert len(ind) == V + 1 and ind[0] == 0 and ind[-1] == len(sc) == 2 * E
+    assert np.all(np.diff(ind) >= 0)
+    owner = np.repeat(np.arange(V), np.diff(ind))
+    got = np.lexsort((sc, owner))
+    want_owner = np.concatenate([cs[:, 0], cs[:, 1]])
+    want_ch = np.concatenate([np.arange(E), np.arange(E)])
+    want = np.lexsort((want_ch, want_owner))
+    assert np.array_equal(owner[got], want_owner[want]) and np.array_equal(sc[got], want_ch[want]), \
+        "site_channels does not list each site's channels"
+
+    # triangles: the tangent circle, its touching points, emptiness, orientation
+    cen, rad, pts = p.triangle_center, p.triangle_radius, p.triangle_points
+    if T:
+        assert np.all(rad >= -tol * scale)
+        d3 = site_distance(cen[:, None, :], ts, centres, radii, box)
+        err_t = float(np.max(np.abs(d3 - rad[:, None]))) / scale
+        assert err_t <= tol, f"triangle circle does not touch its sites ({err_t:.3g})"
+        on = np.abs(site_distance(pts, ts, centres, radii, box))
+        assert on.max() <= on_tol, f"a triangle corner is off its site by {on.max():.3g}"
+        assert np.allclose(np.linalg.norm(pts - cen[:, None, :], axis=-1), rad[:, None], rtol=0, atol=tol * scale)
+        nearest = nearest_site_distance(cen, centres, radii, box)
+        viol = float(np.max(rad - nearest)) / scale
+        report["empty_violation"] = viol
+        assert viol <= tol, f"a site enters a triangle's circle by {viol:.3g} of the input size"
+        # counterclockwise: the sites in increasing angle around the circle
+        u = pts - cen[:, None, :]
+        ang = np.arctan2(u[..., 1], u[..., 0])
+        turn = np.mod(np.roll(ang, -1, axis=1) - ang, TWO_PI).sum(axis=1)
+        assert np.allclose(turn, TWO_PI, atol=1e-6), "triangle sites not counterclockwise"
+        assert np.all(triangle_areas(p) >= -on_tol * scale)
+
+    # co-circular splits
+    check_splits(p, centres, radii, box)
+
+    # channels: corners = the channel map at the range ends, on their sites
+    if E:
+        a, b = cs[:, 0], cs[:, 1]
+        al, be = p.channel_range[:, 0], p.channel_range[:, 1]
+        A0, A1, B1, B0 = (p.channel_corners[:, k] for k in range(4))
+        pa0, pb0 = channel_points(p.sites, a, b, al)
+        pa1, pb1 = channel_points(p.sites, a, b, be)
+        for got, want in ((A0, pa0), (A1, pa1), (B1, pb1), (B0, pb0)):
+            assert np.max(np.abs(got - want)) <= on_tol
+        on_a = np.abs(site_distance(np.stack([A0, A1], 1), a[:, None], centres, radii, box)).max()
+        on_b = np.abs(site_distance(np.stack([B0, B1], 1), b[:, None], centres, radii, box)).max()
+        report["corner_on_site"] = float(max(on_a, on_b)) / mag
+        assert max(on_a, on_b) <= on_tol, f"a channel corner is off its site by {max(on_a, on_b):.3g}"
+        # conformity of the ends: corners = the end triangles' touching points
+        worst = 0.0
+        for end, (ca_, cb_) in ((0, (A0, B0)), (1, (A1, B1))):
+            ee = np.flatnonzero(ct[:, end] >= 0)
+            t = ct[ee, end]
+            ka = np.argmax(ts[t] == a[ee, None], axis=1)
+            kb = np.argmax(ts[t] == b[ee, None], axis=1)
+            assert np.all(ts[t, ka] == a[ee]) and np.all(ts[t, kb] == b[ee])
+            worst = max(worst, float(np.max(np.abs(pts[t, ka] - ca_[ee]), initial=0)),
+                        float(np.max(np.abs(pts[t, kb] - cb_[ee]), initial=0)))
+        report["end_conformity"] = worst / mag
+        assert worst <= on_tol, f"a channel end is off its triangle's corner by {worst:.3g}"
+        # open ends: the outer common tangent (hull) or the box corner
+        for end, (ca_, cb_) in ((0, (A0, B0)), (1, (A1, B1))):
+            ee = np.flatnonzero(ct[:, end] < 0)
+            for e_ in ee:
+                if box is None:
+                    ua = (ca_[e_] - centres[a[e_]]) / radii[a[e_]]
+                    ub = (cb_[e_] - centres[b[e_]]) / radii[b[e_]]
+                    assert np.max(np.abs(ua - ub)) <= 1e-9, "hull end is not an outer common tangent"
+                    support = centres @ ua + radii - ca_[e_] @ ua
+                    assert support.max() <= tol * scale, "hull end tangent does not support all discs"
+                else:
+                    assert np.max(np.abs(ca_[e_] - cb_[e_])) <= on_tol, "corner end is not a point"
+                    cx = [box.x0, box.x1]
+                    cy = [box.y0, box.y1]
+                    assert min(abs(ca_[e_][0] - x) for x in cx) <= on_tol
+                    assert min(abs(ca_[e_][1] - y) for y in cy) <= on_tol
+        # interior of each channel: its bisector points are Voronoi points of a and b
+        if interior_samples:
+            fr = (np.arange(interior_samples) + 0.5) / interior_samples
+            S = al[:, None] + (be - al)[:, None] * fr[None, :]
+            X = bisector_x(S, a[:, None], b[:, None], centres, radii, box)
+            finite = np.all(np.isfinite(X), axis=-1)
+            da = site_distance(X, np.broadcast_to(a[:, None], S.shape), centres, radii, box)
+            db = site_distance(X, np.broadcast_to(b[:, None], S.shape), centres, radii, box)
+            loc = tol * (scale + np.abs(da))
+            assert np.all(np.abs(da - db)[finite] <= loc[finite]), "bisector formula disagrees"
+            near = nearest_site_distance(X[finite], centres, radii, box)
+            assert np.all(near >= da[finite] - loc[finite]), "a channel's interior is not on the Voronoi edge"
+            pa, pb = channel_points(p.sites, np.broadcast_to(a[:, None], S.shape),
+                                    np.broadcast_to(b[:, None], S.shape), S)
+            on_a = np.abs(site_distance(pa, np.broadcast_to(a[:, None], S.shape), centres, radii, box))
+            on_b = np.abs(site_distance(pb, np.broadcast_to(b[:, None], S.shape), centres, radii, box))
+            assert max(on_a.max(), on_b.max()) <= on_tol
+
+    # areas: discs + triangles + channels = the domain
+    dom = (box.x1 - box.x0) * (box.y1 - box.y0) if box is not None else disc_hull_area(centres, radii)
+    ch_area = channel_areas(p)
+    total = math.pi * float(np.sum(radii ** 2)) + float(triangle_areas(p).sum()) + float(ch_area.sum())
+    report["area_rel_error"] = abs(total - dom) / dom
+    assert total == pytest.approx(dom, rel=1e-9, abs=0), (total, dom)
+    assert np.all(ch_area > -1e-12 * scale * scale), ch_area.min()
+    return report
+
+
+def check_splits(p, centres, radii, box):
+    """Co-circular polygons: fanned from their smallest site, listed CCW,
+    triangle_split marking exactly their triangles, one centre per polygon."""
+    ind, ss = p.split_sites_indptr, p.split_sites
+    K = len(ind) - 1
+    split = p.triangle_split
+    assert ind[0] == 0 and ind[-1] == len(ss)
+    assert np.all((split >= -1) & (split < K))
+    if K:
+        assert sorted(set(split[split >= 0].tolist())) == list(range(K)), "a polygon with no triangle"
+    for g in range(K):
+        poly = ss[ind[g]:ind[g + 1]]
+        k = len(poly)
+        assert k >= 4 and len(set(poly.tolist())) == k
+        assert poly[0] == poly.min(), "polygon not listed from its smallest site"
+        tri = np.flatnonzero(split == g)
+        assert len(tri) == k - 2
+        cen = p.triangle_center[tri]
+        assert np.all(cen == cen[0]), "triangles of one split do not share their centre"
+        assert np.all(p.triangle_radius[tri] == p.triangle_radius[tri[0]])
+        # CCW around the centre: the touching points' angles increase
+        foot = np.array([_project(cen[0], s, centres, radii, box) for s in poly])
+        ang = np.arctan2(foot[:, 1] - cen[0][1], foot[:, 0] - cen[0][0])
+        steps = np.mod(np.roll(ang, -1) - ang, TWO_PI)
+        assert np.all(steps > 0) and steps.sum() == pytest.approx(TWO_PI), "polygon not counterclockwise"
+        # the fan from poly[0]: (p0, p_i, p_{i+1}), as CCW triples
+        want = Counter(_rot_min((poly[0], poly[i], poly[i + 1])) for i in range(1, k - 1))
+        got = Counter(_rot_min(tuple(t)) for t in p.triangle_sites[tri].tolist())
+        assert got == want, (got, want)
+    # and every group of triangles sharing one circle with 4+ sites is a split
+    for grp in vertex_groups(p):
+        if len(grp["sites"]) > 3:
+            ids = set(split[grp["tris"]].tolist())
+            assert len(ids) == 1 and ids != {-1}, "co-circular triangles not marked as a split"
+        else:
+            assert split[grp["tris"][0]] == -1 and len(grp["tris"]) == 1
+
+
+def _project(x, s, centres, radii, box):
+    n = len(radii)
+    if s < n:
+        v = x - centres[s]
+        return centres[s] + radii[s] * v / np.linalg.norm(v)
+    nrm = SIDE_NORMALS[s - n]
+    return x - (x @ nrm - side_offsets(box)[s - n]) * nrm
+
+
+def _rot_min(t):
+    t = tuple(int(x) for x in t)
+    k = t.index(min(t))
+    return t[k:] + t[:k]
+
+
+def vertex_groups(p, rtol=1e-9):
+    """Our triangles grouped by coincident centre (union-find on pairs closer
+    than rtol of the input size): one group per generalized Voronoi vertex."""
+    T = p.n_triangles
+    if T == 0:
+        return []
+    cen = p.triangle_center
+    parent = list(range(T))
+
+    def find(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i, j in cKDTree(cen).query_pairs(rtol * p.sites.scale):
+        parent[find(i)] = find(j)
+    groups = {}
+    for t in range(T):
+        groups.setdefault(find(t), []).append(t)
+    out = []
+    for tris in groups.values():
+        out.append({"sites": tuple(sorted(set(p.triangle_sites[tris].ravel().tolist()))),
+                    "center": cen[tris].mean(axis=0), "radius": float(p.triangle_radius[tris].mean()),
+                    "tris": tris})
+    return sorted(out, key=lambda g: (g["sites"], tuple(g["center"])))
+
+
+def channel_keys(p, tri_vertex):
+    """Our channels as (a, b, end0, end1) with the ends mapped through
+    tri_vertex (triangle -> vertex id; -1 stays -1), the zero-length
+    diagonals of split polygons left out (the oracle has no such channel:
+    they are returned separately)."""
+    n = p.sites.n_discs
+    keys, diagonals = [], []
+    for e in range(p.n_channels):
+        a, b = (int(x) for x in p.channel_sites[e])
+        t0, t1 = (int(x) for x in p.channel_triangles[e])
+        v0 = tri_vertex[t0] if t0 >= 0 else -1
+        v1 = tri_vertex[t1] if t1 >= 0 else -1
+        if t0 >= 0 and t1 >= 0 and v0 == v1:
+            diagonals.append((a, b, t0, t1, e))
+            continue
+        ends = (v0, v1)
+        if _adjacent_sides(a, b, n):  # the oracle orders these from the corner, we by tau.p on a
+            ends = tuple(sorted(ends))
+        keys.append((a, b) + ends)
+    return Counter(keys), diagonals
+
+
+def _adjacent_sides(a, b, n):
+    return a >= n and b >= n and (a - b) % 2 == 1
+
+
+def oracle_channel_keys(chans, n):
+    keys = []
+    for ch in chans:
+        a, b = ch["sites"]
+        ends = tuple(-1 if e < 0 else e for e in ch["ends"])
+        if _adjacent_sides(a, b, n):
+            ends = tuple(sorted(ends))
+        keys.append((a, b) + ends)
+    return Counter(keys)
+
+
+def match_oracle(p, centres, radii, box, rtol=1e-9):
+    """Vertices and channels equal the brute-force enumeration."""
+    centres = np.asarray(centres, float).reshape(-1, 2)
+    radii = np.asarray(radii, float)
+    n = len(radii)
+    vs, chans = bf.classify_channels(centres, radii, bbox(box))
+    scale = bf.input_scale(centres, radii, bbox(box))
+    groups = vertex_groups(p)
+    ours = sorted(g["sites"] for g in groups)
+    theirs = sorted(v["sites"] for v in vs)
+    assert ours == theirs, ("vertex site sets differ", sorted(set(ours) ^ set(theirs)))
+    # geometry, and a map from our triangles to the oracle's vertex ids
+    tri_vertex = {}
+    used = set()
+    for g in groups:
+        cands = [k for k, v in enumerate(vs) if v["sites"] == g["sites"] and k not in used]
+        k = min(cands, key=lambda k: np.linalg.norm(vs[k]["center"] - g["center"]))
+        used.add(k)
+        assert np.linalg.norm(vs[k]["center"] - g["center"]) <= rtol * scale, (g, vs[k])
+        assert abs(vs[k]["radius"] - g["radius"]) <= rtol * scale, (g, vs[k])
+        for t in g["tris"]:
+            tri_vertex[t] = k
+    ours_ch, diagonals = channel_keys(p, tri_vertex)
+    theirs_ch = oracle_channel_keys(chans, n)
+    assert ours_ch == theirs_ch, ("channels differ", ours_ch - theirs_ch, theirs_ch - ours_ch)
+    # split diagonals: zero length, between two triangles of one polygon, k - 3 per polygon
+    for a, b, t0, t1, e in diagonals:
+        assert p.triangle_split[t0] >= 0 and p.triangle_split[t0] == p.triangle_split[t1]
+        assert p.channel_range[e, 1] - p.channel_range[e, 0] <= 1e-12
+    per_poly = Counter(p.triangle_split[t0] for _, _, t0, _, _ in diagonals)
+    for g in range(len(p.split_sites_indptr) - 1):
+        k = p.split_sites_indptr[g + 1] - p.split_sites_indptr[g]
+        assert per_poly[g] == k - 3
+    return vs, chans
+
+
+def full_check(centres, radii, box=None, oracle=True, **kw):
+    centres = np.asarray(centres, float).reshape(-1, 2)
+    radii = np.asarray(radii, float)
+    p = build_partition(centres, radii, box)
+    check_structure(p, centres, radii, box, **kw)
+    if oracle:
+        match_oracle(p, centres, radii, box)
+    return p
+
+
+# --------------------------------------------------------------------------
+# Against the brute-force oracle, small random inputs
+# --------------------------------------------------------------------------
+
+ORACLE_CASES = [(mode, ratio, seed) for mode in ("hull", "box") for ratio in (10, 100) for seed in range(12)]
+
+
+@pytest.mark.parametrize("mode,ratio,seed", ORACLE_CASES, ids=[f"{m}-{r}to1-s{s}" for m, r, s in ORACLE_CASES])
+def test_random_small_inputs_match_brute_force(mode, ratio, seed):
+    rng = np.random.default_rng(1000 * ratio + seed + (0 if mode == "hull" else 77))
+    n = 1 + (seed * 7 + ratio) % 25  # 1..25, spread over the seeds
+    centres, radii = random_discs(rng, n, ratio)
+    box = Box(0.0, 0.0, 1.0, 1.0) if mode == "box" else None
+    if mode == "hull" and n == 1:
+        n = 2  # N = 1 in hull mode has its own test; keep this one informative
+        centres, radii = random_discs(rng, n, ratio)
+    full_check(centres, radii, box)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_random_dense_inputs_match_brute_force(seed):
+    """Tighter packings (area fraction 0.5, some near contacts) in a box that
+    the discs nearly touch; both modes."""
+    rng = np.random.default_rng(500 + seed)
+    n = 10 + 3 * seed
+    centres, radii = random_discs(rng, n, 10, fill=0.5)
+    full_check(centres, radii, None)
+    lo = (centres - radii[:, None]).min(axis=0) - 1e-3
+    hi = (centres + radii[:, None]).max(axis=0) + 1e-3
+    full_check(centres, radii, Box(lo[0], lo[1], hi[0], hi[1]))
+
+
+# --------------------------------------------------------------------------
+# The classical Delaunay triangulation of the centres is not the answer
+# --------------------------------------------------------------------------
+
+def _delaunay_mismatch(centres, radii):
+    p = build_partition(centres, radii, None)
+    assert p.certificate["ok"]
+    gdp = {tuple(sorted(t)) for t in p.triangle_sites.tolist()}
+    dt = [tuple(sorted(t)) for t in Delaunay(centres).simplices.tolist()]
+    wrong = sum(t not in gdp for t in dt) / len(dt)
+    hull_gdp = {tuple(sorted(cs)) for cs, ct in zip(p.channel_sites.tolist(), p.channel_triangles.tolist())
+                if min(ct) < 0}
+    ch = ConvexHull(centres)
+    hull_dt = {tuple(sorted(s)) for s in ch.simplices.tolist()}
+    return p, wrong, hull_gdp, hull_dt
+
+
+DELAUNAY_REPORT = {}
+
+
+def test_delaunay_of_centres_is_not_the_gdp_fig1_sample():
+    centres, radii = read_csv_sample("fig1_700.csv")
+    assert len(radii) == 700 and radii.max() / radii.min() > 4.5
+    p, wrong, hull_gdp, hull_dt = _delaunay_mismatch(centres, radii)
+    DELAUNAY_REPORT["fig1_700"] = wrong
+    print(f"fig1_700: {100 * wrong:.1f} % of the centres' Delaunay triangles are not GDP triangles")
+    assert wrong > 0.05, wrong
+    assert hull_gdp != hull_dt, "the disc hull should differ from the centres' hull"
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_delaunay_of_centres_is_not_the_gdp_random_5to1(seed):
+    rng = np.random.default_rng(seed)
+    # ~700 discs, radii 5:1, area fraction ~0.35-0.4
+    centres, radii = rsa_discs(rng, 700, 5.0)
+    p, wrong, hull_gdp, hull_dt = _delaunay_mismatch(centres, radii)
+    DELAUNAY_REPORT[f"random_{seed}"] = wrong
+    print(f"random 5:1, {len(radii)} discs: {100 * wrong:.1f} % of Delaunay triangles not GDP")
+    assert wrong > 0.05, wrong
+    # the GDP triangles are still Delaunay-like in number: T = 2V - 2 - h for a triangulation
+    h = int(np.sum(p.channel_triangles < 0))
+    assert p.n_triangles == 2 * len(radii) - 2 - h
+
+
+# --------------------------------------------------------------------------
+# Large inputs: certificate, Euler, areas, emptiness, conformity
+# --------------------------------------------------------------------------
+
+LARGE = {
+    # box mode: 2 x 10^4 discs; hull mode costs ~5x more per disc (see the
+    # test report), so it runs on 10^4 to stay inside the suite's budget
+    ("jittered", "box"): 141,
+    ("random", "box"): 20000,
+    ("jittered", "hull"): 100,
+    ("random", "hull"): 10000,
+}
+
+
+@pytest.mark.parametrize("kind,mode", list(LARGE), ids=[f"{k}-{m}" for k, m in LARGE])
+def test_large_input_certificate_and_invariants(kind, mode):
+    rng = np.random.default_rng(42)
+    size = LARGE[(kind, mode)]
+    if kind == "jittered":
+        centres, radii = jittered_lattice(rng, size)
+    else:
+        centres, radii = rsa_discs(rng, size, 5.0)
+    box = Box(0.0, 0.0, 1.0, 1.0) if mode == "box" else None
+    t0 = time.perf_counter()
+    p = build_partition(centres, radii, box)
+    build_time = time.perf_counter() - t0
+    c = p.certificate
+    assert c["ok"] and c["euler"]["V-E+T"] == 1 and c["euler"]["3T+h"] == c["euler"]["2E"]
+    report = check_structure(p, centres, radii, box, interior_samples=1)
+    # a triangulation-like count: no disc lost, every disc has a channel
+    assert np.all(np.diff(p.site_channels_indptr) >= 2)
+    # brute-force emptiness on a random subset of triangles (no KD-tree)
+    sub = rng.choice(p.n_triangles, 300, replace=False)
+    for t in sub:
+        d = np.linalg.norm(centres - p.triangle_center[t], axis=1) - radii
+        if box is not None:
+            d = np.concatenate([d, SIDE_NORMALS @ p.triangle_center[t] - side_offsets(box)])
+        assert d.min() >= p.triangle_radius[t] - 1e-9
+        assert np.sum(d <= p.triangle_radius[t] + 1e-9) == 3
+    print(f"{kind}-{mode}: {len(radii)} discs, build {build_time:.2f} s, {report}")
+
+
+# --------------------------------------------------------------------------
+# Permutation invariance
+# --------------------------------------------------------------------------
+
+def _relabelled(p, perm):
+    """p's triangles and channels with disc k renamed perm[k] (sides unchanged):
+    triangles as (CCW triple from its smallest site, rounded centre);
+    channels as (pair, end triangle keys, corner set)."""
+    n = p.sites.n_discs
+    lab = np.concatenate([np.asarray(perm), np.arange(n, p.n_sites)])
+    scale = p.sites.scale
+
+    def rnd(x):
+        return tuple(np.round(np.asarray(x) / (1e-9 * scale)).astype(np.int64).tolist())
+
+    tri = [(_rot_min(lab[t]), rnd(c)) for t, c in zip(p.triangle_sites, p.triangle_center)]
+    chans = []
+    for (a, b), (t0, t1), corners in zip(p.channel_sites, p.channel_triangles, p.channel_corners):
+        ends = tuple(sorted(tri[t] if t >= 0 else ((-1,), ()) for t in (t0, t1)))
+        chans.append((tuple(sorted((int(lab[a]), int(lab[b])))), ends, tuple(sorted(rnd(q) for q in corners))))
+    return Counter(tri), Counter(chans)
+
+
+@pytest.mark.parametrize("mode", ["hull", "box"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_permutation_invariance(mode, seed):
+    rng = np.random.default_rng(900 + seed)
+    centres, radii = rsa_discs(rng, 500, 5.0)
+    box = Box(0.0, 0.0, 1.0, 1.0) if mode == "box" else None
+    p = build_partition(centres, radii, box)
+    perm = rng.permutation(len(radii))  # new disc k is old disc perm[k]
+    q = build_partition(centres[perm], radii[perm], box)
+    inv = np.argsort(perm)  # old disc j is new disc inv[j]
+    tri_p, ch_p = _relabelled(p, inv)
+    tri_q, ch_q = _relabelled(q, np.arange(len(radii)))
+    assert tri_p == tri_q
+    assert ch_p == ch_q
+    assert p.n_triangles == q.n_triangles and p.n_channels == q.n_channels
+
+
+@pytest.mark.parametrize("mode", ["hull", "box"])
+def test_permutation_invariance_square_lattice_polygons(mode):
+    """With co-circular polygons the fan depends on the labels (smallest site
+    first); the polygons themselves must be the same, relabelled."""
+    m = 6
+    centres = np.array([(i, j) for i in range(m) for j in range(m)], float)
+    radii = np.full(m * m, 0.375)
+    box = Box(-0.5, -0.5, m - 0.5, m - 0.5) if mode == "box" else None
+    rng = np.random.default_rng(5)
+    perm = rng.permutation(m * m)
+    p = build_partition(centres, radii, box)
+    q = build_partition(centres[perm], radii[perm], box)
+    check_splits(q, centres[perm], radii[perm], box)
+    lab_q = np.concatenate([perm, np.arange(m * m, m * m + (4 if box else 0))])
+
+    def polys(part, lab):
+        ind, ss = part.split_sites_indptr, part.split_sites
+        return {_rot_min(tuple(int(lab[s]) for s in ss[ind[g]:ind[g + 1]])) for g in range(len(ind) - 1)}
+
+    assert len(p.split_sites_indptr) - 1 == (m - 1) ** 2
+    assert polys(p, np.arange(p.n_sites)) == polys(q, lab_q)
+    assert p.n_triangles == q.n_triangles and p.n_channels == q.n_channels
+    # triangles outside the polygons are label-independent
+    lone_p = Counter(_rot_min(t) for t, g in zip(p.triangle_sites.tolist(), p.triangle_split) if g < 0)
+    lone_q = Counter(_rot_min(lab_q[t]) for t, g in zip(q.triangle_sites.tolist(), q.triangle_split) if g < 0)
+    assert lone_p == lone_q
