@@ -16,7 +16,10 @@ a ``# box:`` line) to a temporary CSV, then times, best of --repeat:
   at twice the largest radius plus an exact gap test on the pairs it returns
   (the textbook overlap check, right for a narrow radius range only).
 
-Ratios are gdmesh / peer (below 1: gdmesh is faster). Not part of the tests.
+Each figure is wall clock and CPU time (user + system; for the subprocess,
+of the child), best of the repeats: on a shared machine the CPU time is the
+steadier one. Ratios are gdmesh / peer in CPU time (below 1: gdmesh is
+faster). Not part of the tests.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ import argparse
 import csv
 import math
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -58,13 +62,20 @@ def write_csv(path: Path, c, r, box):
         np.savetxt(f, xyr, fmt="%.17g", delimiter=",")
 
 
-def best(fn, repeat: int):
-    times, out = [], None
+def _child_cpu() -> float:
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def best(fn, repeat: int, child: bool = False):
+    """((wall, cpu) best of ``repeat``, the last result); cpu of the children if ``child``."""
+    walls, cpus, out = [], [], None
     for _ in range(repeat):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), (_child_cpu() if child else time.process_time())
         out = fn()
-        times.append(time.perf_counter() - t)
-    return min(times), out
+        walls.append(time.perf_counter() - t)
+        cpus.append((_child_cpu() if child else time.process_time()) - c)
+    return (min(walls), min(cpus)), out
 
 
 def peer_csv_module(path: Path):
@@ -104,7 +115,7 @@ def run_cli(args, repeat: int) -> float:
             raise SystemExit(f"{' '.join(cmd + args)} failed:\n{done.stderr.decode()}")
         return done.stdout
 
-    return best(once, repeat)
+    return best(once, repeat, child=True)
 
 
 def main():
@@ -136,19 +147,21 @@ def main():
         t_info, out = run_cli(["info", str(path)], args.repeat)
         assert f"inclusions:      {args.n}" in out.decode()
 
+    add = lambda a, b: (a[0] + b[0], a[1] + b[1])
     rows = [
         ("read_inclusions", t_read, [("csv module + float()", t_csv), ("numpy.loadtxt alone", t_np)]),
         ("validate", t_val, [("cKDTree.query_pairs(2 r_max)", t_pv)]),
-        ("read + validate", t_read + t_val, [("csv module + query_pairs", t_csv + t_pv),
-                                             ("loadtxt + query_pairs", t_np + t_pv)]),
+        ("read + validate", add(t_read, t_val), [("csv module + query_pairs", add(t_csv, t_pv)),
+                                                  ("loadtxt + query_pairs", add(t_np, t_pv))]),
         ("gdmesh info (subprocess)", t_info, [("gdmesh --version (start-up)", t_start)]),
     ]
-    print(f"{'gdmesh':28s} {'s':>7s}   {'peer':32s} {'s':>7s}  {'ratio':>6s}")
+    print(f"{'gdmesh':26s} {'wall s':>7s} {'cpu s':>7s}   {'peer':30s} {'wall s':>7s} {'cpu s':>7s}  {'ratio':>5s}")
     for name, t, peers in rows:
         for k, (peer, tp) in enumerate(peers):
-            print(f"{name if k == 0 else '':28s} {t if k == 0 else float('nan'):7.3f}   {peer:32s} {tp:7.3f}  "
-                  f"{t / tp:6.2f}".replace("    nan", "       "))
-    print(f"throughput: read {args.n / t_read / 1e6:.2f} M discs/s, validate {args.n / t_val / 1e6:.2f} M discs/s")
+            mine = f"{t[0]:7.3f} {t[1]:7.3f}" if k == 0 else " " * 15
+            print(f"{name if k == 0 else '':26s} {mine}   {peer:30s} {tp[0]:7.3f} {tp[1]:7.3f}  {t[1] / tp[1]:5.2f}")
+    print(f"CPU throughput: read {args.n / t_read[1] / 1e6:.2f} M discs/s, "
+          f"validate {args.n / t_val[1] / 1e6:.2f} M discs/s")
 
 
 if __name__ == "__main__":

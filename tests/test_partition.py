@@ -14,6 +14,7 @@ tests/test_partition_degenerate.py.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import sys
@@ -22,6 +23,8 @@ from collections import Counter
 
 import numpy as np
 import pytest
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, Delaunay, cKDTree
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -109,9 +112,14 @@ def jittered_lattice(rng, m, L=1.0):
 
 
 def read_csv_sample(name):
+    """centres, radii and the Box of a samples/*.csv file ("# box: x0,y0,x1,y1" line)."""
     path = os.path.join(SAMPLES, name)
-    data = np.loadtxt(path, delimiter=",", comments="#", skiprows=2)
-    return data[:, :2].copy(), data[:, 2].copy()
+    with open(path) as fh:
+        first = fh.readline()
+    assert first.startswith("# box:"), first
+    box = Box(*(float(v) for v in first.split(":", 1)[1].split(",")))
+    data = np.loadtxt(path, delimiter=",", comments="#", skiprows=2, usecols=(0, 1, 2))
+    return data[:, :2].copy(), data[:, 2].copy(), box
 
 
 def bbox(box):
@@ -189,9 +197,19 @@ def disc_hull_area(centres, radii):
     n = len(radii)
     if n == 1:
         return math.pi * radii[0] ** 2
+    # a disc extreme in direction u has c.u + r >= max_k c_k.u + r_min: its
+    # centre is within r - r_min of the boundary of the centres' hull
+    cand = np.arange(n)
+    if n > 3:
+        try:
+            ch = ConvexHull(centres)
+            depth = (-ch.equations[:, 2][None, :] - centres @ ch.equations[:, :2].T).min(axis=1)
+            cand = np.flatnonzero(depth <= radii - radii.min() + 1e-9 * (1 + np.abs(centres).max()))
+        except Exception:  # collinear centres
+            pass
     ang = np.linspace(0.0, TWO_PI, 256, endpoint=False)
-    pts = (centres[:, None, :] + radii[:, None, None] * np.stack([np.cos(ang), np.sin(ang)], -1)).reshape(-1, 2)
-    owner = np.repeat(np.arange(n), len(ang))
+    pts = (centres[cand, None, :] + radii[cand, None, None] * np.stack([np.cos(ang), np.sin(ang)], -1)).reshape(-1, 2)
+    owner = np.repeat(cand, len(ang))
     seq = list(owner[ConvexHull(pts).vertices])  # counterclockwise
     seq = [s for k, s in enumerate(seq) if s != seq[k - 1]] or seq[:1]
 
@@ -272,16 +290,37 @@ def bisector_x(s, a, b, centres, radii, box):
     return out
 
 
+def translated(p, o):
+    """The partition moved by -o (a copy): areas are then integrated near the
+    origin, whatever the input's position."""
+    o = np.asarray(o, float)
+    s = p.sites
+    box = None if s.box is None else Box(s.box.x0 - o[0], s.box.y0 - o[1], s.box.x1 - o[0], s.box.y1 - o[1])
+    sites = dataclasses.replace(s, centres=s.centres - o, offsets=s.offsets - s.normals @ o, box=box)
+    rng = p.channel_range.copy()
+    n = s.n_discs
+    side = np.flatnonzero(p.channel_sites[:, 0] >= n)
+    if len(side):  # the side parameter is tau.p
+        nrm = s.normals[p.channel_sites[side, 0] - n]
+        tau = np.stack([-nrm[:, 1], nrm[:, 0]], 1)
+        rng[side] -= (tau @ o)[:, None]
+    return dataclasses.replace(p, sites=sites, triangle_points=p.triangle_points - o,
+                               triangle_center=p.triangle_center - o, channel_corners=p.channel_corners - o,
+                               channel_range=rng)
+
+
 # --------------------------------------------------------------------------
 # Structural checks of a partition (independent of its certificate)
 # --------------------------------------------------------------------------
 
-def check_structure(p, centres, radii, box, interior_samples=3, tol=1e-9):
+def check_structure(p, centres, radii, box, interior_samples=3, tol=1e-9, certified=True):
     """Every invariant of the output arrays that geometry fixes; returns a
     dict of measured worst errors (for reports).
 
     tol is the relative tolerance (of the input size) for the vertex and
-    emptiness checks; on-site and conformity checks are to 1e-12.
+    emptiness checks; on-site and conformity checks are to 1e-12 of the
+    coordinates' magnitude. Areas are integrated about the input's corner.
+    certified: the partition's own certificate must say ok.
     """
     centres = np.asarray(centres, float).reshape(-1, 2)
     radii = np.asarray(radii, float)
@@ -293,7 +332,8 @@ def check_structure(p, centres, radii, box, interior_samples=3, tol=1e-9):
               0.0 if box is None else max(abs(box.x0), abs(box.x1), abs(box.y0), abs(box.y1)))
     on_tol = 1e-12 * mag  # a point computed from coordinates of size mag
     report = {}
-    assert p.certificate.get("ok") is True, p.certificate
+    if certified:
+        assert p.certificate.get("ok") is True, p.certificate
     assert p.n_sites == V
 
     # shapes
@@ -339,10 +379,10 @@ def check_structure(p, centres, radii, box, interior_samples=3, tol=1e-9):
         side = np.sort(np.stack([ts[t_idx, k_idx], ts[t_idx, (k_idx + 1) % 3]], 1), axis=1)
         assert np.array_equal(side, np.sort(cs[e], axis=1)), "triangle_channels names a channel of other sites"
         assert np.all((ct[e, 0] == t_idx) | (ct[e, 1] == t_idx)), "a channel does not end at the triangle naming it"
-        from_tri = Counter(zip(t_idx.tolist(), e.tolist()))
         ee, kk = np.nonzero(ct >= 0)
-        from_ch = Counter(zip(ct[ee, kk].tolist(), ee.tolist()))
-        assert from_tri == from_ch, "channel ends and triangle sides disagree"
+        from_tri = np.sort(t_idx * E + e)
+        from_ch = np.sort(ct[ee, kk] * E + ee)
+        assert np.array_equal(from_tri, from_ch), "channel ends and triangle sides disagree"
 
     # site -> channels CSR
     ind, sc = p.site_channels_indptr, p.site_channels
@@ -440,9 +480,11 @@ def check_structure(p, centres, radii, box, interior_samples=3, tol=1e-9):
             assert max(on_a.max(), on_b.max()) <= on_tol
 
     # areas: discs + triangles + channels = the domain
-    dom = (box.x1 - box.x0) * (box.y1 - box.y0) if box is not None else disc_hull_area(centres, radii)
-    ch_area = channel_areas(p)
-    total = math.pi * float(np.sum(radii ** 2)) + float(triangle_areas(p).sum()) + float(ch_area.sum())
+    origin = (centres - radii[:, None]).min(axis=0) if box is None else np.array([box.x0, box.y0])
+    dom = (box.x1 - box.x0) * (box.y1 - box.y0) if box is not None else disc_hull_area(centres - origin, radii)
+    local = translated(p, origin)
+    ch_area = channel_areas(local)
+    total = math.pi * float(np.sum(radii ** 2)) + float(triangle_areas(local).sum()) + float(ch_area.sum())
     report["area_rel_error"] = abs(total - dom) / dom
     assert total == pytest.approx(dom, rel=1e-9, abs=0), (total, dom)
     assert np.all(ch_area > -1e-12 * scale * scale), ch_area.min()
@@ -478,13 +520,16 @@ def check_splits(p, centres, radii, box):
         want = Counter(_rot_min((poly[0], poly[i], poly[i + 1])) for i in range(1, k - 1))
         got = Counter(_rot_min(tuple(t)) for t in p.triangle_sites[tri].tolist())
         assert got == want, (got, want)
-    # and every group of triangles sharing one circle with 4+ sites is a split
-    for grp in vertex_groups(p):
-        if len(grp["sites"]) > 3:
-            ids = set(split[grp["tris"]].tolist())
-            assert len(ids) == 1 and ids != {-1}, "co-circular triangles not marked as a split"
-        else:
-            assert split[grp["tris"][0]] == -1 and len(grp["tris"]) == 1
+    # and every group of triangles sharing one circle (4+ sites) is one split
+    multi = vertex_groups(p, only_multi=True)
+    for grp in multi:
+        ids = set(split[grp["tris"]].tolist())
+        assert len(grp["sites"]) > 3 and len(ids) == 1 and ids != {-1}, \
+            ("triangles at one circle not marked as one split", grp, ids)
+    in_multi = np.zeros(len(split), bool)
+    for grp in multi:
+        in_multi[grp["tris"]] = True
+    assert np.all(split[~in_multi] == -1), "a lone triangle marked as split"
 
 
 def _project(x, s, centres, radii, box):
@@ -502,30 +547,34 @@ def _rot_min(t):
     return t[k:] + t[:k]
 
 
-def vertex_groups(p, rtol=1e-9):
-    """Our triangles grouped by coincident centre (union-find on pairs closer
-    than rtol of the input size): one group per generalized Voronoi vertex."""
+def vertex_labels(p, rtol=1e-9):
+    """Label of each triangle's vertex: triangles whose centres coincide to
+    rtol of the input size (connected components) share a label."""
+    T = p.n_triangles
+    if T < 2:
+        return np.zeros(T, np.int64)
+    pairs = cKDTree(p.triangle_center).query_pairs(rtol * p.sites.scale, output_type="ndarray")
+    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(T, T))
+    return connected_components(g, directed=False)[1]
+
+
+def vertex_groups(p, rtol=1e-9, only_multi=False):
+    """Our triangles grouped by coincident centre: one group per generalized
+    Voronoi vertex, with the union of their sites (only_multi: just the groups
+    of 2+ triangles)."""
     T = p.n_triangles
     if T == 0:
         return []
-    cen = p.triangle_center
-    parent = list(range(T))
-
-    def find(i):
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    for i, j in cKDTree(cen).query_pairs(rtol * p.sites.scale):
-        parent[find(i)] = find(j)
-    groups = {}
-    for t in range(T):
-        groups.setdefault(find(t), []).append(t)
+    label = vertex_labels(p, rtol)
+    order = np.argsort(label, kind="stable")
+    cuts = np.flatnonzero(np.diff(label[order])) + 1
     out = []
-    for tris in groups.values():
+    for tris in np.split(order, cuts):
+        if only_multi and len(tris) == 1:
+            continue
+        tris = tris.tolist()
         out.append({"sites": tuple(sorted(set(p.triangle_sites[tris].ravel().tolist()))),
-                    "center": cen[tris].mean(axis=0), "radius": float(p.triangle_radius[tris].mean()),
+                    "center": p.triangle_center[tris].mean(axis=0), "radius": float(p.triangle_radius[tris].mean()),
                     "tris": tris})
     return sorted(out, key=lambda g: (g["sites"], tuple(g["center"])))
 
@@ -666,7 +715,7 @@ DELAUNAY_REPORT = {}
 
 
 def test_delaunay_of_centres_is_not_the_gdp_fig1_sample():
-    centres, radii = read_csv_sample("fig1_700.csv")
+    centres, radii, _ = read_csv_sample("fig1_700.csv")
     assert len(radii) == 700 and radii.max() / radii.min() > 4.5
     p, wrong, hull_gdp, hull_dt = _delaunay_mismatch(centres, radii)
     DELAUNAY_REPORT["fig1_700"] = wrong
@@ -694,12 +743,11 @@ def test_delaunay_of_centres_is_not_the_gdp_random_5to1(seed):
 # --------------------------------------------------------------------------
 
 LARGE = {
-    # box mode: 2 x 10^4 discs; hull mode costs ~5x more per disc (see the
-    # test report), so it runs on 10^4 to stay inside the suite's budget
+    # 2 x 10^4 discs in each mode (hull mode builds ~3-5x slower than box mode)
     ("jittered", "box"): 141,
     ("random", "box"): 20000,
-    ("jittered", "hull"): 100,
-    ("random", "hull"): 10000,
+    ("jittered", "hull"): 141,
+    ("random", "hull"): 20000,
 }
 
 
@@ -797,3 +845,62 @@ def test_permutation_invariance_square_lattice_polygons(mode):
     lone_p = Counter(_rot_min(t) for t, g in zip(p.triangle_sites.tolist(), p.triangle_split) if g < 0)
     lone_q = Counter(_rot_min(lab_q[t]) for t, g in zip(q.triangle_sites.tolist(), q.triangle_split) if g < 0)
     assert lone_p == lone_q
+
+
+# --------------------------------------------------------------------------
+# The checks above can fail: corrupted partitions are caught
+# --------------------------------------------------------------------------
+
+def _corrupt(p, what):
+    q = dataclasses.replace(p, **{f: getattr(p, f).copy() for f in (
+        "triangle_sites", "triangle_points", "triangle_center", "triangle_radius", "triangle_split",
+        "channel_sites", "channel_triangles", "channel_range", "channel_corners", "triangle_channels",
+        "site_channels_indptr", "site_channels", "split_sites_indptr", "split_sites")})
+    if what == "orientation":
+        q.triangle_sites[0] = q.triangle_sites[0, ::-1]
+        q.triangle_points[0] = q.triangle_points[0, ::-1]
+    elif what == "centre":
+        q.triangle_center[0] += 1e-7
+    elif what == "corner":
+        q.channel_corners[0, 1] += 1e-10
+    elif what == "range":
+        q.channel_range[0, 1] += 1e-6
+    elif what == "swap_ends":
+        e = int(np.flatnonzero(q.channel_triangles.min(axis=1) >= 0)[0])
+        q.channel_triangles[e] = q.channel_triangles[e, ::-1]
+    elif what == "triangle_channels":
+        q.triangle_channels[[0, 1]] = q.triangle_channels[[1, 0]]
+    elif what == "split":
+        q.triangle_split[np.flatnonzero(q.triangle_split >= 0)[0]] = -1
+    elif what == "fan":  # fan from another corner of the polygon
+        g = np.flatnonzero(q.triangle_split == 0)
+        poly = q.split_sites[:4]
+        fan = np.array([[poly[1], poly[2], poly[3]], [poly[1], poly[3], poly[0]]])
+        q.triangle_sites[g] = fan
+    elif what == "site_channels":
+        q.site_channels[[0, -1]] = q.site_channels[[-1, 0]]
+    elif what == "drop_channel":
+        keep = np.arange(1, q.n_channels)
+        q.channel_sites, q.channel_triangles = q.channel_sites[keep], q.channel_triangles[keep]
+        q.channel_range, q.channel_corners = q.channel_range[keep], q.channel_corners[keep]
+    return q
+
+
+CORRUPTIONS = ["orientation", "centre", "corner", "range", "swap_ends", "triangle_channels", "split", "fan",
+               "site_channels", "drop_channel"]
+
+
+@pytest.mark.parametrize("what", CORRUPTIONS)
+def test_checks_detect_corruption(what):
+    # a 2x2 co-circular cell next to generic discs, in a box
+    c = np.array([[0.3, 0.3], [0.5, 0.3], [0.5, 0.5], [0.3, 0.5], [0.75, 0.7], [0.2, 0.8], [0.8, 0.25]])
+    r = np.array([0.05, 0.05, 0.05, 0.05, 0.1, 0.08, 0.03])
+    box = Box(0.0, 0.0, 1.0, 1.0)
+    p = build_partition(c, r, box)
+    check_structure(p, c, r, box)
+    match_oracle(p, c, r, box)
+    assert len(p.split_sites_indptr) == 2
+    q = _corrupt(p, what)
+    with pytest.raises(AssertionError):
+        check_structure(q, c, r, box)
+        match_oracle(q, c, r, box)

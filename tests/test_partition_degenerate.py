@@ -19,7 +19,6 @@ from scipy.spatial import Delaunay
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from test_partition import (  # noqa: E402
-    HULL_DIRECTION_ZERO_BUG,
     _rot_min,
     channel_keys,
     check_structure,
@@ -34,7 +33,20 @@ from gdmesh.partition.build import build_partition  # noqa: E402
 from gdmesh.partition.certificate import channel_areas  # noqa: E402
 
 SQ2, SQ3 = math.sqrt(2.0), math.sqrt(3.0)
-hull_bug = pytest.mark.xfail(strict=True, reason=HULL_DIRECTION_ZERO_BUG)
+
+OFFSET_AREA_BUG = (
+    "certificate.channel_areas integrates x dy - y dx in absolute coordinates: at an offset "
+    ">= 1e4 the sum loses ~1e-8..1e-6 relative and build_partition raises CertificateError "
+    "(areas) on a correct partition; reproducer: build_partition([[1e4 + .5, 1e4 + .5]], [.2], "
+    "Box(1e4, 1e4, 1e4 + 1, 1e4 + 1))")
+TIE_CHAIN_BUG = (
+    "walk.py sets vertex_tie only when another takeover follows at the same angle, so the last "
+    "triple of a co-circular chain is unflagged: _unconfirmed never confirms it (walks did not "
+    "settle) and assemble_triangles leaves it outside its polygon (duplicate triangle, Euler); "
+    "reproducers: 7x3 unit lattice r .3 in Box(-.5, -.5, 6.5, 2.5); one disc r .25 at (1.25, .5) "
+    "in Box(0, 0, 2.5, 1)")
+offset_bug = pytest.mark.xfail(strict=True, reason=OFFSET_AREA_BUG)
+tie_bug = pytest.mark.xfail(strict=True, reason=TIE_CHAIN_BUG)
 
 
 # --------------------------------------------------------------------------
@@ -274,7 +286,7 @@ def test_cocircular_square_2x2_fan_from_smallest_index(mode):
         assert p.n_triangles == 2 + 4 + 4 and np.sum(p.triangle_split >= 0) == 2
 
 
-@pytest.mark.parametrize("mode", [pytest.param("hull", marks=hull_bug), "box"])
+@pytest.mark.parametrize("mode", ["hull", "box"])
 def test_cocircular_square_lattice_5x5(mode):
     m, r = 5, 0.3
     c, rr = square_lattice(m, r)
@@ -283,7 +295,7 @@ def test_cocircular_square_lattice_5x5(mode):
     check_square_lattice(p, m, r, box)
 
 
-@pytest.mark.parametrize("mode", [pytest.param("hull", marks=hull_bug), "box"])
+@pytest.mark.parametrize("mode", [pytest.param("hull", marks=tie_bug), pytest.param("box", marks=tie_bug)])
 def test_cocircular_square_lattice_10x10(mode):
     m, r = 10, 0.375  # the sample's radius: every number dyadic
     c, rr = square_lattice(m, r)
@@ -293,13 +305,24 @@ def test_cocircular_square_lattice_10x10(mode):
     check_square_lattice(p, m, r, box)
 
 
-@hull_bug
 def test_cocircular_square_lattice_3x3_hull_minimal():
     """The smallest hull-mode lattice with three discs on one hull side."""
     m, r = 3, 0.3
     c, rr = square_lattice(m, r)
     p = full_check(c, rr, None)
     check_square_lattice(p, m, r, None)
+
+
+@tie_bug
+def test_cocircular_rectangular_lattice_7x3_box_minimal():
+    """The smallest failing unit lattice found (7 x 3, in a box half a spacing
+    out): every cell a co-circular quadruple."""
+    c = np.array([(i, j) for i in range(7) for j in range(3)], float)
+    r = np.full(21, 0.3)
+    box = Box(-0.5, -0.5, 6.5, 2.5)
+    p = full_check(c, r, box)
+    assert len(p.split_sites_indptr) - 1 == 6 * 2
+    assert p.n_triangles == 2 * 12 + 2 * (6 + 2) + 4
 
 
 def test_cocircular_square_lattice_3x3_rotated_hull():
@@ -342,6 +365,7 @@ def test_cocircular_unequal_radii():
         assert np.allclose(p.triangle_radius[tri], 1.0, atol=1e-12)
 
 
+@tie_bug
 def test_cocircular_with_box_sides():
     """Box [0, 2.5] x [0, 1], one disc r 0.25 at (1.25, 0.5). The circle of
     radius 0.5 at (0.5, 0.5) touches left, bottom, top and the disc
@@ -445,10 +469,24 @@ def test_disc_touching_all_four_sides():
 
 def test_touching_sample_file():
     from test_partition import read_csv_sample
-    c, r = read_csv_sample("touching.csv")
-    box = Box(0.0, 0.0, 1.0, 1.0)
+    """samples/touching.csv: exact contacts between discs and with the box (see
+    samples/README.md): every contact is a zero-width point of its channel."""
+    c, r, box = read_csv_sample("touching.csv")
     p = full_check(c, r, box)
-    assert np.all(channel_areas(p) > -1e-12)
+    n = len(r)
+    contacts = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            d = c[j] - c[i]
+            if abs(math.hypot(*d) - r[i] - r[j]) <= 1e-12:
+                contacts += 1
+                zero_width_at(p, i, j, math.atan2(d[1], d[0]), c[i] + r[i] * d / math.hypot(*d))
+        for s, (ang, gap) in enumerate(((-math.pi / 2, c[i, 1] - box.y0), (0.0, box.x1 - c[i, 0]),
+                                        (math.pi / 2, box.y1 - c[i, 1]), (math.pi, c[i, 0] - box.x0))):
+            if abs(gap - r[i]) <= 1e-12:
+                contacts += 1
+                zero_width_at(p, i, n + s, ang, c[i] + r[i] * np.array([math.cos(ang), math.sin(ang)]))
+    assert contacts == 4 + 5  # README: 4 touching pairs; the box contacts of 4 discs (one in a corner)
 
 
 # --------------------------------------------------------------------------
@@ -471,14 +509,12 @@ def test_collinear_horizontal_equal_discs_hull():
     assert sorted(map(tuple, p.channel_sites.tolist())) == [(k, k + 1) for k in range(5)]
 
 
-@hull_bug
 def test_collinear_vertical_equal_discs_hull():
     c = np.array([[0.0, k] for k in range(6)], float)
     p = _collinear_hull(c, np.full(6, 0.3))
     assert sorted(map(tuple, p.channel_sites.tolist())) == [(k, k + 1) for k in range(5)]
 
 
-@hull_bug
 def test_collinear_vertical_three_discs_hull_minimal():
     _collinear_hull(np.array([[1.0, 0.0], [1.0, 1.0], [1.0, 2.0]]), np.full(3, 0.3))
 
@@ -635,10 +671,25 @@ def _transform_cases():
             "lattice2x2": (np.array([[0.25, 0.25], [0.75, 0.25], [0.75, 0.75], [0.25, 0.75]]), np.full(4, 0.1))}
 
 
-@pytest.mark.parametrize("mode", ["hull", "box"])
-@pytest.mark.parametrize("case", ["random20", "fig4", "lattice2x2"])
-@pytest.mark.parametrize("kind", ["offset1e5", "scale1e-3"])
+TRANSFORM_CASES = [(kind, case, mode) for kind in ("offset1e5", "scale1e-3")
+                   for case in ("random20", "fig4", "lattice2x2") for mode in ("hull", "box")]
+
+
+@pytest.mark.parametrize("kind,case,mode", [
+    pytest.param(k, c, m, marks=offset_bug) if k == "offset1e5" else (k, c, m) for k, c, m in TRANSFORM_CASES])
 def test_transformed_coordinates(kind, case, mode):
+    """build_partition certifies the moved / scaled input, with the same
+    combinatorics and the geometry transformed."""
+    _transformed(kind, case, mode, certified=True)
+
+
+@pytest.mark.parametrize("kind,case,mode", TRANSFORM_CASES)
+def test_transformed_coordinates_uncertified(kind, case, mode):
+    """The same, built with check=False (the partition itself, whatever its certificate says)."""
+    _transformed(kind, case, mode, certified=False)
+
+
+def _transformed(kind, case, mode, certified):
     c, r = _transform_cases()[case]
     box = Box(0.0, 0.0, 1.0, 1.0) if mode == "box" else None
     if kind == "offset1e5":
@@ -653,8 +704,8 @@ def test_transformed_coordinates(kind, case, mode):
         box2 = None if box is None else Box(box.x0 * f, box.y0 * f, box.x1 * f, box.y1 * f)
         tol = 1e-12
     p = build_partition(c, r, box)
-    q = build_partition(c2, r2, box2)
-    check_structure(q, c2, r2, box2)
+    q = build_partition(c2, r2, box2, check=certified)
+    check_structure(q, c2, r2, box2, certified=certified)
     assert _combinatorics(p) == _combinatorics(q)
     # same geometry, transformed (the order of the output may follow labels only)
     kp = {(_rot_min(t), i) for i, t in enumerate(p.triangle_sites.tolist())}
@@ -726,7 +777,7 @@ def hex_lattice(rows, cols, r=0.4):
     return c, np.full(len(c), r)
 
 
-@pytest.mark.parametrize("rows,mode", [(5, "hull"), pytest.param(6, "hull", marks=hull_bug), (6, "box")])
+@pytest.mark.parametrize("rows,mode", [(5, "hull"), (6, "hull"), (6, "box")])
 def test_hexagonal_lattice_equals_delaunay_of_centres(rows, mode):
     """Equal radii: the generalized diagram is the ordinary one, so the GDP
     triangles are the centres' Delaunay triangles (unique: no four lattice

@@ -8,7 +8,7 @@ files through the command line; here each one has its own test, by name.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -58,7 +58,6 @@ class Bad:
     where: str
     what: str
     box: str | None = None  # a --box option
-    notes: list = field(default_factory=list)
 
 
 BAD_INPUTS = {

@@ -22,8 +22,8 @@ def smallest_gap(centres, radii):
     k = min(n, 9)
     tree = cKDTree(centres)
     me = tree.indices  # queries in the tree's own order share cache lines: 2x faster than input order
-    _, idx = tree.query(centres[me], k=k)
-    gaps = np.linalg.norm(centres[idx] - centres[me, None, :], axis=2) - radii[idx] - radii[me, None]
+    dist, idx = tree.query(centres[me], k=k, workers=-1)  # exact neighbours, whatever the threads
+    gaps = dist - radii[idx] - radii[me, None]
     gaps[idx == me[:, None]] = np.inf  # a disc is not its own neighbour
     bound = float(gaps.min())  # an upper bound; close_pairs then finds the true minimum
     slack = 1e-12 * (abs(bound) + float(np.abs(centres).max() + radii.max()))  # round-off between the two gap formulas

@@ -488,9 +488,7 @@ def assemble_channels(sites, tri, hull, events) -> dict:
             al, be = np.concatenate([al, phi - w]), np.concatenate([be, phi + w])
     channel_sites = np.stack([ca, cb], 1).astype(np.int64)
     channel_range = np.stack([al, be], 1)
-    pa0, pb0 = channel_points(sites, ca, cb, al)
-    pa1, pb1 = channel_points(sites, ca, cb, be)
-    corners = np.stack([pa0, pa1, pb1, pb0], axis=1)
+    corners = _channel_corners(sites, ts, pts, ca, cb, c0, c1, al, be)
     # which side of each end triangle a channel is
     tri_ch = np.full((T, 3), -1, np.int64)
     claimed_twice = False
@@ -513,6 +511,23 @@ def assemble_channels(sites, tri, hull, events) -> dict:
     return dict(channel_sites=channel_sites, channel_triangles=np.stack([c0, c1], 1).astype(np.int64),
                 channel_range=channel_range, channel_corners=corners, triangle_channels=tri_ch,
                 site_channels_indptr=indptr, site_channels=site_ch, consistent=consistent)
+
+
+def _channel_corners(sites, ts, pts, ca, cb, c0, c1, al, be):
+    """J(alpha,0), J(beta,0), J(beta,1), J(alpha,1): at a triangle end these are
+    that triangle's touching points (shared exactly); open ends are evaluated."""
+    corners = np.empty((len(ca), 4, 2))
+    for end, (ka, kb), s in ((c0, (0, 3), al), (c1, (1, 2), be)):
+        t = np.flatnonzero(end >= 0)
+        tri = ts[end[t]]
+        ia = np.argmax(tri == ca[t, None], axis=1)
+        ib = np.argmax(tri == cb[t, None], axis=1)
+        corners[t, ka] = pts[end[t], ia]
+        corners[t, kb] = pts[end[t], ib]
+        o = np.flatnonzero(end < 0)
+        if len(o):
+            corners[o, ka], corners[o, kb] = channel_points(sites, ca[o], cb[o], s[o])
+    return corners
 
 
 def _twins_agree(t_idx, pos, succ, joined) -> bool:

@@ -34,19 +34,23 @@ def channel_areas(part) -> np.ndarray:
     n = s.n_discs
     a, b = part.channel_sites[:, 0], part.channel_sites[:, 1]
     al, be = part.channel_range[:, 0], part.channel_range[:, 1]
-    A0, A1, B1, B0 = (part.channel_corners[:, k] for k in range(4))
+    # the boundary integral is translation invariant: take it about a point near
+    # the data, or coordinates far from the origin (1e5) cancel away the area
+    o = origin(s)
+    A0, A1, B1, B0 = (part.channel_corners[:, k] - o for k in range(4))
+    centres = s.centres - o
     area = np.zeros(len(a))
     disc_a = a < n
     if disc_a.any():
         i = np.flatnonzero(disc_a)
-        ca, ra = s.centres[a[i]], s.radii[a[i]]
+        ca, ra = centres[a[i]], s.radii[a[i]]
         total = _arc(ca, ra, al[i], be[i]) + _cross(A1[i], B1[i]) + _cross(B0[i], A0[i])
         bi = b[i]
         on_disc = bi < n
         side_b = _cross(B1[i], B0[i])
         if on_disc.any():
             k = np.flatnonzero(on_disc)
-            cb, rb = s.centres[bi[k]], s.radii[bi[k]]
+            cb, rb = centres[bi[k]], s.radii[bi[k]]
             p1, p0 = B1[i[k]] - cb, B0[i[k]] - cb
             psi1 = np.arctan2(p1[:, 1], p1[:, 0])
             psi0 = psi1 + np.mod(np.arctan2(p0[:, 1], p0[:, 0]) - psi1, 2 * np.pi)
@@ -55,9 +59,17 @@ def channel_areas(part) -> np.ndarray:
         area[i] = -0.5 * (total + side_b)
     w = np.flatnonzero(~disc_a)
     if len(w):
-        poly = part.channel_corners[w]
+        poly = part.channel_corners[w] - o
         area[w] = 0.5 * np.abs(_cross(poly, np.roll(poly, -1, axis=1)).sum(axis=1))
     return area
+
+
+def origin(sites) -> np.ndarray:
+    """A point near the data, about which areas are integrated."""
+    if sites.box is not None:
+        b = sites.box
+        return np.array([0.5 * (b.x0 + b.x1), 0.5 * (b.y0 + b.y1)])
+    return sites.centres.mean(axis=0)
 
 
 def triangle_areas(part) -> np.ndarray:

@@ -179,6 +179,8 @@ def _walk_chunk(sites, discs, cand, hull_mode, max_steps):
                 to_inf = d_best > d_end
             else:
                 to_inf = np.zeros(nr, bool)
+            # a takeover at the very point of the previous one ends a co-circular chain
+            tie |= (np.abs(d_best) < TIE_TOL) & (acc[rows] > 0)
             finite = np.isfinite(d_best)
             vtx = ~to_inf & finite & (acc[rows] + d_best <= TWO_PI)
             sel = np.flatnonzero(vtx)
