@@ -520,8 +520,9 @@ def check_splits(p, centres, radii, box):
         want = Counter(_rot_min((poly[0], poly[i], poly[i + 1])) for i in range(1, k - 1))
         got = Counter(_rot_min(tuple(t)) for t in p.triangle_sites[tri].tolist())
         assert got == want, (got, want)
-    # and every group of triangles sharing one circle (4+ sites) is one split
-    multi = vertex_groups(p, only_multi=True)
+    # and every group of triangles sharing one circle (4+ sites) is one split;
+    # "sharing" to 1e-12: nearer the merge tolerance either answer is right
+    multi = vertex_groups(p, rtol=1e-12, only_multi=True)
     for grp in multi:
         ids = set(split[grp["tris"]].tolist())
         assert len(grp["sites"]) > 3 and len(ids) == 1 and ids != {-1}, \
@@ -711,14 +712,10 @@ def _delaunay_mismatch(centres, radii):
     return p, wrong, hull_gdp, hull_dt
 
 
-DELAUNAY_REPORT = {}
-
-
 def test_delaunay_of_centres_is_not_the_gdp_fig1_sample():
     centres, radii, _ = read_csv_sample("fig1_700.csv")
     assert len(radii) == 700 and radii.max() / radii.min() > 4.5
     p, wrong, hull_gdp, hull_dt = _delaunay_mismatch(centres, radii)
-    DELAUNAY_REPORT["fig1_700"] = wrong
     print(f"fig1_700: {100 * wrong:.1f} % of the centres' Delaunay triangles are not GDP triangles")
     assert wrong > 0.05, wrong
     assert hull_gdp != hull_dt, "the disc hull should differ from the centres' hull"
@@ -730,7 +727,6 @@ def test_delaunay_of_centres_is_not_the_gdp_random_5to1(seed):
     # ~700 discs, radii 5:1, area fraction ~0.35-0.4
     centres, radii = rsa_discs(rng, 700, 5.0)
     p, wrong, hull_gdp, hull_dt = _delaunay_mismatch(centres, radii)
-    DELAUNAY_REPORT[f"random_{seed}"] = wrong
     print(f"random 5:1, {len(radii)} discs: {100 * wrong:.1f} % of Delaunay triangles not GDP")
     assert wrong > 0.05, wrong
     # the GDP triangles are still Delaunay-like in number: T = 2V - 2 - h for a triangulation

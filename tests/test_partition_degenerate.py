@@ -34,19 +34,20 @@ from gdmesh.partition.certificate import channel_areas  # noqa: E402
 
 SQ2, SQ3 = math.sqrt(2.0), math.sqrt(3.0)
 
-OFFSET_AREA_BUG = (
-    "certificate.channel_areas integrates x dy - y dx in absolute coordinates: at an offset "
-    ">= 1e4 the sum loses ~1e-8..1e-6 relative and build_partition raises CertificateError "
-    "(areas) on a correct partition; reproducer: build_partition([[1e4 + .5, 1e4 + .5]], [.2], "
-    "Box(1e4, 1e4, 1e4 + 1, 1e4 + 1))")
-TIE_CHAIN_BUG = (
-    "walk.py sets vertex_tie only when another takeover follows at the same angle, so the last "
-    "triple of a co-circular chain is unflagged: _unconfirmed never confirms it (walks did not "
-    "settle) and assemble_triangles leaves it outside its polygon (duplicate triangle, Euler); "
-    "reproducers: 7x3 unit lattice r .3 in Box(-.5, -.5, 6.5, 2.5); one disc r .25 at (1.25, .5) "
-    "in Box(0, 0, 2.5, 1)")
-offset_bug = pytest.mark.xfail(strict=True, reason=OFFSET_AREA_BUG)
-tie_bug = pytest.mark.xfail(strict=True, reason=TIE_CHAIN_BUG)
+MERGED_VERTEX_MAP_BUG = (
+    "vertices within MERGE_RTOL are merged into one polygon at their mean centre, which is off "
+    "the pair bisectors by O(delta): the channel corners (the triangles' touching points) then "
+    "differ from channel_points(range ends) by ~0.1 delta (1e-10 at delta 1e-9), breaking "
+    "corners = J(alpha/beta, 0/1); reproducer: build_partition([[0, 0], [1, 0], [1, 1], "
+    "[0, 1 + 1e-9]], [.3] * 4) then compare channel_corners with channel_points")
+NEAR_TIE_HULL_BUG = (
+    "geometry/hull.py disc_hull drops a disc when outer tangents tie to ~1e-12 (three nearly "
+    "collinear equal discs): the hull chain misses it and the partition fails Euler; reproducer: "
+    "build_partition([[0, 0], [1, -1e-12], [2, 0]], [.3] * 3)")
+NEAR_COLLINEAR_WALK_BUG = (
+    "hull mode, three equal discs collinear to 1e-10..1e-9 (tangent circle t ~ 1/(2 delta) far "
+    "away): 'the boundary walks did not settle'; reproducer: build_partition([[0, 0], [1, 1e-9], "
+    "[2, 0]], [.3] * 3)")
 
 
 # --------------------------------------------------------------------------
@@ -218,8 +219,10 @@ def test_fig4_small_disc_in_gap_hull():
             assert_angle(al, -math.pi / 2)
             assert_angle(be, -phi)
     # hull area: two unit discs 2.4 apart: pi + 2 * 2.4
-    total = math.pi * np.sum(FIG4_R ** 2) + channel_areas(p).sum() + \
-        sum(0.5 * abs(np.cross(t[1] - t[0], t[2] - t[0])) for t in p.triangle_points)
+    e1 = p.triangle_points[:, 1] - p.triangle_points[:, 0]
+    e2 = p.triangle_points[:, 2] - p.triangle_points[:, 0]
+    tri_area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]).sum()
+    total = math.pi * np.sum(FIG4_R ** 2) + channel_areas(p).sum() + tri_area
     assert total == pytest.approx(math.pi + 4.8, rel=1e-12)
 
 
@@ -295,7 +298,7 @@ def test_cocircular_square_lattice_5x5(mode):
     check_square_lattice(p, m, r, box)
 
 
-@pytest.mark.parametrize("mode", [pytest.param("hull", marks=tie_bug), pytest.param("box", marks=tie_bug)])
+@pytest.mark.parametrize("mode", ["hull", "box"])
 def test_cocircular_square_lattice_10x10(mode):
     m, r = 10, 0.375  # the sample's radius: every number dyadic
     c, rr = square_lattice(m, r)
@@ -313,7 +316,6 @@ def test_cocircular_square_lattice_3x3_hull_minimal():
     check_square_lattice(p, m, r, None)
 
 
-@tie_bug
 def test_cocircular_rectangular_lattice_7x3_box_minimal():
     """The smallest failing unit lattice found (7 x 3, in a box half a spacing
     out): every cell a co-circular quadruple."""
@@ -323,6 +325,55 @@ def test_cocircular_rectangular_lattice_7x3_box_minimal():
     p = full_check(c, r, box)
     assert len(p.split_sites_indptr) - 1 == 6 * 2
     assert p.n_triangles == 2 * 12 + 2 * (6 + 2) + 4
+
+
+def _near_cc_marks(mode, eps):
+    if mode == "hull" and eps == 1e-11:
+        return [pytest.mark.xfail(strict=True, reason=NEAR_TIE_HULL_BUG)]
+    if mode == "hull" and eps == 1e-9:
+        return [pytest.mark.xfail(strict=True, reason=NEAR_COLLINEAR_WALK_BUG)]
+    if mode == "box" and eps == 1e-9:
+        return [pytest.mark.xfail(strict=True, reason=MERGED_VERTEX_MAP_BUG)]
+    return []
+
+
+@pytest.mark.parametrize("mode,eps", [
+    pytest.param(m, e, marks=_near_cc_marks(m, e), id=f"{m}-{e:g}")
+    for m, e in (("hull", 1e-13), ("hull", 1e-11), ("hull", 1e-9), ("box", 1e-13), ("box", 1e-9))])
+def test_near_cocircular_square_lattice_3x3(mode, eps):
+    """The 3x3 lattice with every centre moved by ~eps (normal, seed 0): the
+    quadruples are co-circular only to ~eps, below or near the merge
+    tolerance. Whether each is one polygon or two triangles, the result must
+    be certified, and conforming to the documented channel map."""
+    rng = np.random.default_rng(0)
+    m, r = 3, 0.3
+    c, rr = square_lattice(m, r)
+    c = c + rng.normal(0.0, eps, c.shape)
+    box = Box(-0.5, -0.5, m - 0.5, m - 0.5) if mode == "box" else None
+    p = build_partition(c, rr, box)
+    check_structure(p, c, rr, box)
+    # each cell: one polygon, or two triangles 'almost' at the cell centre
+    cells = np.zeros((m - 1, m - 1), int)
+    for cen in p.triangle_center:
+        i, j = np.floor(cen).astype(int)
+        if 0 <= i < m - 1 and 0 <= j < m - 1 and np.allclose(cen, (i + 0.5, j + 0.5), atol=1e-6):
+            cells[i, j] += 1
+    assert np.all(cells == 2)
+
+
+@pytest.mark.parametrize("delta", [
+    0.0, 1e-12, pytest.param(1e-10, marks=pytest.mark.xfail(strict=True, reason=MERGED_VERTEX_MAP_BUG)),
+    pytest.param(1e-9, marks=pytest.mark.xfail(strict=True, reason=MERGED_VERTEX_MAP_BUG)), 3e-9])
+@pytest.mark.parametrize("mode", ["hull", "box"])
+def test_near_cocircular_2x2_channel_map_conforms(mode, delta):
+    """Four equal discs, the fourth moved up by delta: within the merge
+    tolerance the two vertices become one polygon. The channel corners must
+    still be the channel map at the range ends (model.py: J(alpha, 0), ...)
+    and the end triangles' corners, to round-off."""
+    c = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0 + delta]])
+    box = Box(-0.5, -0.5, 1.5, 1.5) if mode == "box" else None
+    p = build_partition(c, np.full(4, 0.3), box)
+    check_structure(p, c, np.full(4, 0.3), box)
 
 
 def test_cocircular_square_lattice_3x3_rotated_hull():
@@ -365,7 +416,6 @@ def test_cocircular_unequal_radii():
         assert np.allclose(p.triangle_radius[tri], 1.0, atol=1e-12)
 
 
-@tie_bug
 def test_cocircular_with_box_sides():
     """Box [0, 2.5] x [0, 1], one disc r 0.25 at (1.25, 0.5). The circle of
     radius 0.5 at (0.5, 0.5) touches left, bottom, top and the disc
@@ -501,6 +551,44 @@ def _collinear_hull(c, r):
     assert p.n_triangles == 0 and p.n_channels == n - 1
     assert np.all(p.channel_triangles == -1)
     return p
+
+
+NEAR_COLLINEAR = [(o, d, m) for o in ("horizontal", "vertical") for d in (1e-12, -1e-12, 1e-10, -1e-9, 1e-8, -1e-7)
+                  for m in ("hull", "box")]
+
+
+def _near_collinear_marks(o, d, m):
+    if m == "hull" and d in (1e-10, -1e-9):
+        return [pytest.mark.xfail(strict=True, reason=NEAR_COLLINEAR_WALK_BUG)]
+    return []
+
+
+@pytest.mark.parametrize("orientation,delta,mode", [
+    pytest.param(o, d, m, marks=_near_collinear_marks(o, d, m), id=f"{o}-{d:g}-{m}") for o, d, m in NEAR_COLLINEAR])
+def test_nearly_collinear_three_discs(orientation, delta, mode):
+    """Equal discs at (0, 0), (1, delta), (2, 0): the tangent circle on the far
+    side is the centres' circumcircle shrunk by r, centre (1, (delta^2 - 1) /
+    (2 delta)), t ~ 1 / (2 |delta|). Its position is lost to rounding when t
+    grows like 1/delta, so for tiny delta 'no triangle' (collinear) is as right
+    as one triangle; but the result must be certified and consistent."""
+    c = np.array([[0.0, 0.0], [1.0, delta], [2.0, 0.0]])
+    box = Box(-1.0, -1.0, 3.0, 1.0)
+    if orientation == "vertical":
+        c = c[:, ::-1].copy()
+        box = Box(-1.0, -1.0, 1.0, 3.0)
+    r = np.full(3, 0.3)
+    if mode == "box":
+        full_check(c, r, box)
+        return
+    p = build_partition(c, r, None)
+    check_structure(p, c, r, None)
+    assert p.n_triangles in (0, 1)
+    if p.n_triangles == 1:
+        y0 = (delta * delta - 1) / (2 * delta)
+        want = np.array([1.0, y0]) if orientation == "horizontal" else np.array([y0, 1.0])
+        R = math.hypot(1.0, y0)
+        assert p.triangle_radius[0] == pytest.approx(R - 0.3, rel=1e-6)
+        assert np.allclose(p.triangle_center[0], want, rtol=1e-6, atol=1e-6 * R)
 
 
 def test_collinear_horizontal_equal_discs_hull():
@@ -675,8 +763,7 @@ TRANSFORM_CASES = [(kind, case, mode) for kind in ("offset1e5", "scale1e-3")
                    for case in ("random20", "fig4", "lattice2x2") for mode in ("hull", "box")]
 
 
-@pytest.mark.parametrize("kind,case,mode", [
-    pytest.param(k, c, m, marks=offset_bug) if k == "offset1e5" else (k, c, m) for k, c, m in TRANSFORM_CASES])
+@pytest.mark.parametrize("kind,case,mode", TRANSFORM_CASES)
 def test_transformed_coordinates(kind, case, mode):
     """build_partition certifies the moved / scaled input, with the same
     combinatorics and the geometry transformed."""

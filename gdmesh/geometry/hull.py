@@ -16,7 +16,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 TWO_PI = 2 * np.pi
-ANGLE_TOL = 1e-12
+ANGLE_TOL = 1e-9  # an overtaking this far behind is "here": wider than the tie tolerance below
 
 
 @dataclass

@@ -115,3 +115,21 @@ class Sites:
             tau = np.stack([-n[..., 1], n[..., 0]], axis=-1)
             s = np.where(site < self.n_discs, s, np.einsum("...k,...k->...", p, tau))
         return s
+
+
+def spatial_order(centres: np.ndarray) -> np.ndarray:
+    """A permutation putting points in Morton (Z-curve) order on a 2^16 grid,
+    so that points near in the plane are mostly near in memory."""
+    if len(centres) < 2:
+        return np.arange(len(centres))
+    lo = centres.min(axis=0)
+    span = float(np.max(centres.max(axis=0) - lo)) or 1.0
+    q = np.minimum((centres - lo) * (65535.0 / span), 65535).astype(np.uint64)
+
+    def spread(x):  # insert a zero bit between the 16 bits of x
+        x = (x | (x << 8)) & 0x00FF00FF
+        x = (x | (x << 4)) & 0x0F0F0F0F
+        x = (x | (x << 2)) & 0x33333333
+        return (x | (x << 1)) & 0x55555555
+
+    return np.argsort(spread(q[:, 0]) | (spread(q[:, 1]) << np.uint64(1)), kind="stable")

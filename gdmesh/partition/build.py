@@ -24,7 +24,7 @@ from scipy.spatial import cKDTree
 from gdmesh.errors import CertificateError
 from gdmesh.geometry.bisector import channel_points
 from gdmesh.geometry.hull import disc_hull
-from gdmesh.geometry.sites import Sites
+from gdmesh.geometry.sites import Sites, spatial_order
 from gdmesh.partition.certificate import certify
 from gdmesh.partition.model import Partition
 from gdmesh.partition.walk import TWO_PI, WalkResult, positive_arc, sinusoids, walk
@@ -36,19 +36,68 @@ MERGE_RTOL = 1e-9  # vertices closer than this (times the input size) are one co
 
 
 def build_partition(centres, radii, box=None, check: bool = True) -> Partition:
-    """The generalized Delaunay partition of discs in ``box`` (a Box) or their hull."""
-    sites = Sites.build(centres, radii, box)
+    """The generalized Delaunay partition of discs in ``box`` (a Box) or their hull.
+
+    The work runs on the discs in a space-filling-curve order (neighbours close
+    in memory, as CGAL's spatial sort does); the result refers to the input order.
+    """
+    centres, radii = np.asarray(centres, float).reshape(-1, 2), np.asarray(radii, float).reshape(-1)
+    order = spatial_order(centres)
+    sites = Sites.build(centres[order], radii[order], box)
+    label = np.concatenate([order, len(radii) + np.arange(len(sites.offsets))])  # internal -> input site
     hull = None if box is not None else disc_hull(sites.centres, sites.radii)
     events = vertex_events(sites, hull)
-    tri = assemble_triangles(sites, events)
-    ch = assemble_channels(sites, tri, hull, events)
+    tri = assemble_triangles(sites, events, label)
+    ch = assemble_channels(sites, tri, hull, events, label)
     consistent = ch.pop("consistent")
     part = Partition(sites=sites, **tri, **ch)
     if check:
         part.certificate = certify(part, hull, consistent)
         if not part.certificate["ok"]:
             raise CertificateError("the partition failed its certificate: " + part.certificate["failures"][0])
-    return part
+    return _relabel(part, label, Sites.build(centres, radii, box))
+
+
+def _relabel(part, label, sites) -> Partition:
+    """The partition in input site numbers, in its documented order: triangles
+    rotated to start at their smallest site and sorted by their sites, channels
+    sorted by their sites."""
+    v = sites.n_sites
+    ts = label[part.triangle_sites]
+    rot = (np.argmin(ts, axis=1)[:, None] + np.arange(3)) % 3
+    ts = np.take_along_axis(ts, rot, axis=1)
+    pts = np.take_along_axis(part.triangle_points, rot[..., None], axis=1)
+    tch = np.take_along_axis(part.triangle_channels, rot, axis=1)
+    t_order = np.argsort(_codes(ts, v), kind="stable")
+    t_new = np.empty(len(t_order), np.int64)
+    t_new[t_order] = np.arange(len(t_order))
+    cs = label[part.channel_sites]
+    c_order = np.argsort(cs[:, 0] * v + cs[:, 1], kind="stable")
+    c_new = np.empty(len(c_order), np.int64)
+    c_new[c_order] = np.arange(len(c_order))
+    ct = part.channel_triangles[c_order]
+    ct = np.where(ct >= 0, np.r_[t_new, -1][ct], -1)  # (-1 stays -1; no triangles at all is fine)
+    cs = cs[c_order]
+    tch = tch[t_order]
+    tch = np.where(tch >= 0, np.r_[c_new, -1][tch], -1)
+    indptr, site_ch = _site_channels(cs, v)
+    return Partition(
+        sites=sites, triangle_sites=ts[t_order], triangle_points=pts[t_order],
+        triangle_center=part.triangle_center[t_order], triangle_radius=part.triangle_radius[t_order],
+        triangle_split=part.triangle_split[t_order], channel_sites=cs, channel_triangles=ct,
+        channel_range=part.channel_range[c_order], channel_corners=part.channel_corners[c_order],
+        triangle_channels=tch, site_channels_indptr=indptr, site_channels=site_ch,
+        split_sites_indptr=part.split_sites_indptr, split_sites=label[part.split_sites],
+        certificate=part.certificate)
+
+
+def _site_channels(channel_sites, v):
+    """CSR (indptr, channels) of the channels of every site."""
+    e = len(channel_sites)
+    ends = np.concatenate([channel_sites[:, 0], channel_sites[:, 1]])
+    order = np.argsort(ends, kind="stable")
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(ends, minlength=v))]).astype(np.int64)
+    return indptr, np.concatenate([np.arange(e), np.arange(e)])[order].astype(np.int64)
 
 
 # ---------------------------------------------------------------- vertices
@@ -318,7 +367,7 @@ def _touch_angle(sites, x, site):
     return np.arctan2(u[..., 1], u[..., 0])
 
 
-def assemble_triangles(sites, res) -> dict:
+def assemble_triangles(sites, res, label) -> dict:
     v = sites.n_sites
     triples, xs, ts = res.vertex_sites, res.vertex_x, res.vertex_t
     if sites.box is not None:
@@ -345,23 +394,23 @@ def assemble_triangles(sites, res) -> dict:
     split_lists = []
     # co-circular sites: vertices that coincide are one polygon, fanned from its smallest site
     cand = np.flatnonzero(tie_u)
-    label = np.full(len(uniq), -1)
-    label[cand] = _clusters(centre[cand], MERGE_RTOL * sites.scale)
-    sizes = np.bincount(label[cand], minlength=1) if len(cand) else np.zeros(1, int)
-    merged = cand[sizes[label[cand]] > 1] if len(cand) else cand
+    cluster = np.full(len(uniq), -1)
+    cluster[cand] = _clusters(centre[cand], MERGE_RTOL * sites.scale)
+    sizes = np.bincount(cluster[cand], minlength=1) if len(cand) else np.zeros(1, int)
+    merged = cand[sizes[cluster[cand]] > 1] if len(cand) else cand
     if len(merged):
         keep = np.ones(len(uniq), bool)
         keep[merged] = False
         new_s, new_c, new_r, new_split = [tsites[keep]], [centre[keep]], [radius[keep]], [split[keep]]
-        order = np.argsort(label[merged], kind="stable")
-        groups = np.split(merged[order], np.flatnonzero(np.diff(label[merged][order])) + 1)
+        order = np.argsort(cluster[merged], kind="stable")
+        groups = np.split(merged[order], np.flatnonzero(np.diff(cluster[merged][order])) + 1)
         for gid, members in enumerate(groups):
             poly = np.unique(tsites[members])
             c = centre[members].mean(axis=0)
             r = radius[members].mean()
             ang = _touch_angle(sites, np.broadcast_to(c, (len(poly), 2)), poly)
             poly = poly[np.argsort(ang)]
-            poly = np.roll(poly, -int(np.argmin(poly)))
+            poly = np.roll(poly, -int(np.argmin(label[poly])))  # fan from the smallest input index
             fan = np.stack([np.full(len(poly) - 2, poly[0]), poly[1:-1], poly[2:]], 1)
             new_s.append(fan)
             new_c.append(np.broadcast_to(c, (len(fan), 2)))
@@ -389,13 +438,13 @@ def assemble_triangles(sites, res) -> dict:
 
 # ---------------------------------------------------------------- channels
 
-def _preferred(a, b, n):
-    """The channel is kept from site a if a is its first site: discs before sides, then smaller index."""
+def _preferred(a, b, n, label):
+    """The channel is kept from site a if a is its first site: discs before sides, then smaller input index."""
     a_disc, b_disc = a < n, b < n
-    return (a_disc & ~b_disc) | ((a_disc == b_disc) & (a < b))
+    return (a_disc & ~b_disc) | ((a_disc == b_disc) & (label[a] < label[b]))
 
 
-def assemble_channels(sites, tri, hull, events) -> dict:
+def assemble_channels(sites, tri, hull, events, label) -> dict:
     n, v = sites.n_discs, sites.n_sites
     ts, pts, cen = tri["triangle_sites"], tri["triangle_points"], tri["triangle_center"]
     T = len(ts)
@@ -465,7 +514,7 @@ def assemble_channels(sites, tri, hull, events) -> dict:
     rows.append((a, e, t_idx[o], np.full(len(o), -1), alpha_o, beta_o))
     rows.append((a, p_, np.full(len(o), -1), t_idx[succ[o]], alpha_i, beta_i))
     ca, cb, c0, c1, al, be = (np.concatenate(x) for x in zip(*rows))
-    mine = _preferred(ca, cb, n)
+    mine = _preferred(ca, cb, n, label)
     agree = _twins_agree(t_idx, pos, succ, joined)
     ca, cb, c0, c1, al, be = ca[mine], cb[mine], c0[mine], c1[mine], al[mine], be[mine]
     # channels with no triangle at all: both ends on the hull (collinear discs, N = 2)
@@ -481,6 +530,8 @@ def assemble_channels(sites, tri, hull, events) -> dict:
             agree = False
         fa = np.repeat(pairs[:, 0], cnt // 2)
         fb = np.repeat(pairs[:, 1], cnt // 2)
+        swap = label[fa] > label[fb]  # the first site is the smaller input index
+        fa, fb = np.where(swap, fb, fa), np.where(swap, fa, fb)
         if len(fa):
             phi, w = positive_arc(*sinusoids(sites, fa, fb))
             ca, cb = np.concatenate([ca, fa]), np.concatenate([cb, fb])
@@ -502,11 +553,7 @@ def assemble_channels(sites, tri, hull, events) -> dict:
         if np.any(tri_ch[t, k] >= 0):
             claimed_twice = True
         tri_ch[t, k] = has
-    E = len(ca)
-    ends = np.concatenate([ca, cb])
-    order = np.argsort(ends, kind="stable")
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(ends, minlength=v))]).astype(np.int64)
-    site_ch = np.concatenate([np.arange(E), np.arange(E)])[order].astype(np.int64)
+    indptr, site_ch = _site_channels(channel_sites, v)
     consistent = bool(agree and not claimed_twice)
     return dict(channel_sites=channel_sites, channel_triangles=np.stack([c0, c1], 1).astype(np.int64),
                 channel_range=channel_range, channel_corners=corners, triangle_channels=tri_ch,
