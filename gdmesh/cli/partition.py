@@ -48,14 +48,14 @@ def command(input, output, fmt, box, input_format, check):
     Every run verifies its result (empty circles, Euler's relations, areas);
     a failed certificate is an error (exit 1), never a silent result.
     """
+    if fmt is None and output != "-" and Path(output).suffix.lower() not in (".json", ".npz"):
+        raise click.BadParameter("use a .json or .npz suffix, or --format", param_hint="-o/--output")
     inc, _ = load_inclusions(input, box, input_format)
     t0 = time.perf_counter()
     part = build_partition(inc.centres, inc.radii, inc.box)
     c = part.certificate
     log.info("partition: %d sites, %d triangles, %d channels; certified in %.2f s (area error %.1e)",
              c["sites"], c["triangles"], c["channels"], time.perf_counter() - t0, c["area"]["relative_error"])
-    if fmt is None and output != "-" and Path(output).suffix.lower() not in (".json", ".npz"):
-        raise click.BadParameter("use a .json or .npz suffix, or --format", param_hint="-o/--output")
     write_partition(part, output, fmt, materials=inc.materials)
     if check:
         if output == "-":

@@ -1,0 +1,68 @@
+"""gdmesh partition through the CLI: files, formats, determinism, --check."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from click.testing import CliRunner
+
+from gdmesh.cli import cli
+
+SAMPLES = Path(__file__).resolve().parent.parent / "samples"
+
+
+def run(*args):
+    return CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
+
+
+def test_json_and_npz_hold_the_same_partition(tmp_path):
+    j, z = tmp_path / "p.json", tmp_path / "p.npz"
+    assert run("partition", SAMPLES / "fig4_bimodal.json", "-o", j).exit_code == 0
+    assert run("partition", SAMPLES / "fig4_bimodal.json", "-o", z).exit_code == 0
+    doc = json.loads(j.read_text())
+    arr = np.load(z)
+    assert [t["sites"] for t in doc["triangles"]] == arr["triangle_sites"].tolist()
+    assert [c["sites"] for c in doc["channels"]] == arr["channel_sites"].tolist()
+    assert [c["triangles"] for c in doc["channels"]] == arr["channel_triangles"].tolist()
+    assert np.array_equal(np.array([c["corners"] for c in doc["channels"]]), arr["channel_corners"])
+    assert doc["certificate"] == json.loads(str(arr["certificate"]))
+    # sites: the inclusions in input order, then the four box sides
+    inc = json.loads((SAMPLES / "fig4_bimodal.json").read_text())["inclusions"]
+    assert [s["center"] for s in doc["sites"][:len(inc)]] == [i["center"] for i in inc]
+    assert [s.get("name") for s in doc["sites"][len(inc):]] == ["bottom", "right", "top", "left"]
+    assert doc["certificate"]["ok"] and doc["certificate"]["euler"]["V-E+T"] == 1
+
+
+def test_same_input_gives_byte_identical_files(tmp_path):
+    for suffix in ("json", "npz"):
+        a, b = tmp_path / f"a.{suffix}", tmp_path / f"b.{suffix}"
+        for out in (a, b):
+            assert run("partition", SAMPLES / "square_lattice.csv", "-o", out).exit_code == 0
+        assert a.read_bytes() == b.read_bytes()
+
+
+def test_check_prints_the_certificate_and_stdout_is_json(tmp_path):
+    out = tmp_path / "p.npz"
+    result = run("partition", SAMPLES / "square_lattice.csv", "-o", out, "--check")
+    cert = json.loads(result.output)
+    assert cert["ok"] and cert["co_circular_splits"] == 25  # the 5 x 5 interior grid nodes of a 6 x 6 lattice
+    result = CliRunner().invoke(cli, ["partition", str(SAMPLES / "unit_cell.json")])
+    doc = json.loads(result.stdout)  # stdout carries the partition only
+    assert len(doc["sites"]) == 5 and doc["certificate"]["ok"]
+
+
+def test_bad_suffix_is_refused_before_any_work(tmp_path):
+    out = tmp_path / "p.txt"
+    result = CliRunner().invoke(cli, ["partition", str(SAMPLES / "unit_cell.json"), "-o", str(out)])
+    assert result.exit_code == 2 and not out.exists()
+
+
+def test_bad_input_leaves_no_partition_file(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("x,y,r\n0,0,1\n0.5,0,1\n")
+    out = tmp_path / "p.npz"
+    result = CliRunner().invoke(cli, ["partition", str(bad), "-o", str(out)])
+    assert result.exit_code == 2 and "overlap" in result.output and not out.exists()
+    assert list(tmp_path.iterdir()) == [bad]  # no temporary file either
