@@ -153,15 +153,31 @@ def _walk_compact(sites, discs, cand, hull_mode):
     for w in np.unique(width):
         rows = np.flatnonzero(width == w)
         parts.append(walk(sites, discs[rows], cand[rows, :max(w, 1)], hull_mode, max_steps=2 * int(w) + 16))
+    return _concat(parts)
+
+
+def _concat(parts) -> WalkResult:
     return WalkResult(*(np.concatenate([getattr(p, f) for p in parts]) for f in WalkResult.__dataclass_fields__))
 
 
-def _ball_candidates(tree, sites, discs, reach, extra):
-    """Every disc whose surface gap to each of ``discs`` is below twice its reach (exact)."""
+def _ball_groups(tree, sites, discs, reach, extra, budget=1 << 22):
+    """Every disc whose surface gap to each of ``discs`` is below twice its reach
+    (exact), as (rows, candidates) groups of similar width, so that a few cells
+    with a huge reach do not pad everyone's candidate array."""
     radius = sites.radii[discs] + 2 * reach * (1 + 1e-9) + sites.radii.max() + 1e-9 * sites.scale
-    near = tree.query_ball_point(sites.centres[discs], radius)
-    lists = [sorted(set(nb) - {int(d)}) for nb, d in zip(near, discs)]
-    return np.concatenate([_pad(lists), extra[discs]], axis=1), np.full(len(discs), np.inf)
+    size = tree.query_ball_point(sites.centres[discs], radius, return_length=True)
+    order = np.argsort(size, kind="stable")
+    groups, start = [], 0
+    while start < len(order):
+        stop = start + 1
+        while stop < len(order) and (stop - start + 1) * size[order[stop]] <= budget:
+            stop += 1
+        rows = order[start:stop]
+        near = tree.query_ball_point(sites.centres[discs[rows]], radius[rows])  # one group at a time: memory
+        lists = [np.setdiff1d(np.asarray(nb, np.int64), [d]) for nb, d in zip(near, discs[rows])]
+        groups.append((rows, np.concatenate([_pad(lists), extra[discs[rows]]], axis=1)))
+        start = stop
+    return groups
 
 
 def _walk_rounds(sites, hull, tiers=(10, 32, 128)):
@@ -181,13 +197,16 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128)):
     rounds = list(tiers) + [None] * 4
     for round_, tier in enumerate(rounds):
         if tier is None:
-            cand, bound = _ball_candidates(tree, sites, todo, reach_all[todo], extra)
+            groups, bound = _ball_groups(tree, sites, todo, reach_all[todo], extra), np.full(len(todo), np.inf)
         else:
             cand, bound = _candidates(tree, sites, todo, tier, extra)
-        if required:
-            add = _pad([sorted(required.get(int(d), ())) for d in todo])
-            cand = np.concatenate([cand, add], axis=1)
-        new = _walk_compact(sites, todo, cand, hull_mode=hull is not None)
+            groups = [(np.arange(len(todo)), cand)]
+        parts = []
+        for rows, cand in groups:
+            if required:
+                cand = np.concatenate([cand, _pad([sorted(required.get(int(d), ())) for d in todo[rows]])], axis=1)
+            parts.append(_walk_compact(sites, todo[rows], cand, hull_mode=hull is not None))
+        new = _concat(parts)
         if res is None:
             res = new
         else:
@@ -212,7 +231,9 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128)):
         if round_ == len(rounds) - 1:
             break
         todo = np.flatnonzero(again)
-        log.debug("partition: %d cells walked again with %s candidates", len(todo), tier)
+        nxt = rounds[round_ + 1]
+        log.debug("partition: %d cells walked again with %s", len(todo),
+                  f"their {nxt} nearest discs" if nxt else "every disc within twice their reach")
     raise CertificateError("the boundary walks did not settle (inconsistent vertices remain)")
 
 
