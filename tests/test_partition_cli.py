@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 from click.testing import CliRunner
 
 from gdmesh.cli import cli
@@ -66,3 +67,21 @@ def test_bad_input_leaves_no_partition_file(tmp_path):
     result = CliRunner().invoke(cli, ["partition", str(bad), "-o", str(out)])
     assert result.exit_code == 2 and "overlap" in result.output and not out.exists()
     assert list(tmp_path.iterdir()) == [bad]  # no temporary file either
+
+
+def _samples():
+    return sorted(p for p in SAMPLES.iterdir() if p.suffix in (".csv", ".json"))
+
+
+@pytest.mark.parametrize("path", _samples(), ids=lambda p: p.name)
+def test_every_sample_partitions_with_a_certificate(path, tmp_path):
+    """Each bundled sample, in its own box, gives a certified partition whose
+    Euler counts match its size (V = N + 4 in a box)."""
+    out = tmp_path / "p.npz"
+    result = run("partition", path, "-o", out, "--check")
+    cert = json.loads(result.output)
+    arr = np.load(out)
+    n = len(arr["site_radii"])
+    assert cert["ok"] and cert["sites"] == n + 4
+    assert cert["sites"] - cert["channels"] + cert["triangles"] == 1
+    assert cert["area"]["relative_error"] < 1e-12
