@@ -85,3 +85,20 @@ def test_every_sample_partitions_with_a_certificate(path, tmp_path):
     assert cert["ok"] and cert["sites"] == n + 4
     assert cert["sites"] - cert["channels"] + cert["triangles"] == 1
     assert cert["area"]["relative_error"] < 1e-12
+
+
+def test_triangle_neighbors_follow_the_channels(tmp_path):
+    """neighbors[t, k] is the other end of the channel across side k: symmetric,
+    and -1 exactly where that channel ends at a hull end or box corner."""
+    out = tmp_path / "p.npz"
+    assert run("partition", SAMPLES / "fig4_bimodal.json", "-o", out).exit_code == 0
+    a = np.load(out)
+    nb, tc, ct = a["triangle_neighbors"], a["triangle_channels"], a["channel_triangles"]
+    for t in range(len(nb)):
+        for k in range(3):
+            c = tc[t, k]
+            assert t in ct[c]
+            other = ct[c][1] if ct[c][0] == t else ct[c][0]
+            assert nb[t, k] == other
+            if other >= 0:
+                assert t in nb[other]

@@ -29,6 +29,7 @@ def partition_arrays(part, materials=None) -> dict:
         out["site_material"] = np.asarray(materials, dtype=str)
     for name in ARRAYS:
         out[name] = getattr(part, name)
+    out["triangle_neighbors"] = part.triangle_neighbors
     out["certificate"] = np.array(json.dumps(part.certificate, sort_keys=True))
     return out
 

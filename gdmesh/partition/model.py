@@ -15,6 +15,7 @@ channel_range    (E, 2)       [alpha, beta] of the parameter s on site a (angle 
                               beta >= alpha
 channel_corners  (E, 4, 2)    J(alpha,0), J(beta,0), J(beta,1), J(alpha,1)
 triangle_channels (T, 3) int  channel across the side from corner k to corner k+1
+triangle_neighbors (T, 3)     (derived) the triangle at that channel's other end, or -1
 site_channels_indptr (V+1,), site_channels (2E,): channels of each site (CSR)
 split_sites_indptr, split_sites: the sites of each co-circular polygon, CCW,
                               fanned from its smallest site index
@@ -49,6 +50,16 @@ class Partition:
     split_sites_indptr: np.ndarray
     split_sites: np.ndarray
     certificate: dict = field(default_factory=dict)
+
+    @property
+    def triangle_neighbors(self) -> np.ndarray:
+        """(T, 3): the triangle across side k (through its channel), -1 at a hull
+        or corner end (the scipy.spatial.Delaunay convention)."""
+        ch = self.triangle_channels
+        ends = self.channel_triangles[np.maximum(ch, 0)]
+        me = np.arange(len(ch))[:, None]
+        other = np.where(ends[..., 0] == me, ends[..., 1], ends[..., 0])
+        return np.where(ch >= 0, other, -1)
 
     @property
     def n_sites(self) -> int:
