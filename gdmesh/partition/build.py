@@ -1,6 +1,6 @@
 """Build the exact generalized Delaunay partition of discs (hull or box).
 
-inclusions -> sites -> boundary walks (partition/walk.py) -> vertices ->
+inclusions -> sites -> boundary walks (walk.py) -> vertices -> (assemble.py)
 triangles (co-circular polygons fanned) -> channels -> certificate.
 
 The walks are exact for the sites they are given; a cell is complete when
@@ -17,22 +17,19 @@ from __future__ import annotations
 import logging
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from gdmesh.errors import CertificateError
-from gdmesh.geometry.bisector import channel_points
 from gdmesh.geometry.hull import disc_hull
 from gdmesh.geometry.sites import Sites, spatial_order
+from gdmesh.partition.assemble import (MERGE_RTOL, canonical_triples, close_clusters, triple_codes, site_channel_lists,
+                                       assemble_channels, assemble_triangles)
 from gdmesh.partition.certificate import certify
 from gdmesh.partition.model import Partition
-from gdmesh.partition.walk import TWO_PI, WalkResult, positive_arc, sinusoids, walk
+from gdmesh.partition.walk import WalkResult, walk
 
 log = logging.getLogger("gdmesh")
 
-NEIGHBOURS = 12  # first-round candidates per disc (plus the box sides / hull neighbours)
-MERGE_RTOL = 1e-9  # vertices closer than this (times the input size) are one co-circular vertex
 
 
 def build_partition(centres, radii, box=None, check: bool = True) -> Partition:
@@ -68,7 +65,7 @@ def _relabel(part, label, sites) -> Partition:
     ts = np.take_along_axis(ts, rot, axis=1)
     pts = np.take_along_axis(part.triangle_points, rot[..., None], axis=1)
     tch = np.take_along_axis(part.triangle_channels, rot, axis=1)
-    t_order = np.argsort(_codes(ts, v), kind="stable")
+    t_order = np.argsort(triple_codes(ts, v), kind="stable")
     t_new = np.empty(len(t_order), np.int64)
     t_new[t_order] = np.arange(len(t_order))
     cs = label[part.channel_sites]
@@ -80,7 +77,7 @@ def _relabel(part, label, sites) -> Partition:
     cs = cs[c_order]
     tch = tch[t_order]
     tch = np.where(tch >= 0, np.r_[c_new, -1][tch], -1)
-    indptr, site_ch = _site_channels(cs, v)
+    indptr, site_ch = site_channel_lists(cs, v)
     return Partition(
         sites=sites, triangle_sites=ts[t_order], triangle_points=pts[t_order],
         triangle_center=part.triangle_center[t_order], triangle_radius=part.triangle_radius[t_order],
@@ -89,15 +86,6 @@ def _relabel(part, label, sites) -> Partition:
         triangle_channels=tch, site_channels_indptr=indptr, site_channels=site_ch,
         split_sites_indptr=part.split_sites_indptr, split_sites=label[part.split_sites],
         certificate=part.certificate)
-
-
-def _site_channels(channel_sites, v):
-    """CSR (indptr, channels) of the channels of every site."""
-    e = len(channel_sites)
-    ends = np.concatenate([channel_sites[:, 0], channel_sites[:, 1]])
-    order = np.argsort(ends, kind="stable")
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(ends, minlength=v))]).astype(np.int64)
-    return indptr, np.concatenate([np.arange(e), np.arange(e)])[order].astype(np.int64)
 
 
 # ---------------------------------------------------------------- vertices
@@ -267,18 +255,6 @@ def _replace(res, new, redo):
     return out
 
 
-def _canonical(triples):
-    """Rotate each counterclockwise triple so its smallest site comes first."""
-    r = np.argmin(triples, axis=1)
-    cols = (r[:, None] + np.arange(3)) % 3
-    return np.take_along_axis(triples, cols, axis=1)
-
-
-def _codes(triples, v):
-    t = triples.astype(np.int64)
-    return (t[:, 0] * v + t[:, 1]) * v + t[:, 2]
-
-
 def _sorted_unique(x):
     """np.unique by sorting (numpy's hash-based unique is slow on large int arrays)."""
     x = np.sort(x)
@@ -296,8 +272,8 @@ def _sorted_counts(sorted_x):
 def _unconfirmed(sites, res, hull) -> dict:
     """Discs whose vertices (or hull edges) their neighbours do not confirm: disc -> sites to add."""
     n, v = sites.n_discs, sites.n_sites
-    tri = _canonical(res.vertex_sites)
-    codes = _codes(tri, v)
+    tri = canonical_triples(res.vertex_sites)
+    codes = triple_codes(tri, v)
     # which corner of the canonical triple found it; each disc corner must find it once
     finder = res.vertex_sites[:, 0]
     corner = np.argmax(tri == finder[:, None], axis=1)
@@ -330,18 +306,9 @@ def _unconfirmed(sites, res, hull) -> dict:
     return need
 
 
-def _clusters(points, tol):
-    """Labels of points closer than tol (connected components)."""
-    if len(points) < 2:
-        return np.zeros(len(points), np.int64)
-    pairs = cKDTree(points).query_pairs(tol, output_type="ndarray")
-    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(points),) * 2)
-    return connected_components(g, directed=False)[1]
-
-
 def _confirmed_polygons(sites, triples, xs, finder, codes):
     """Codes of co-circular vertices whose polygon every member disc visited."""
-    label = _clusters(xs, MERGE_RTOL * sites.scale)
+    label = close_clusters(xs, MERGE_RTOL * sites.scale)
     n = sites.n_discs
     members = np.unique(np.stack([np.repeat(label, 3), triples.reshape(-1)], 1), axis=0)
     members = members[members[:, 1] < n]
@@ -353,283 +320,3 @@ def _confirmed_polygons(sites, triples, xs, finder, codes):
     return np.unique(codes[np.isin(label, good)])
 
 
-# ---------------------------------------------------------------- triangles
-
-def _three_side_vertices(sites):
-    """Circles tangent to three box sides (no disc walks find these)."""
-    n = sites.n_discs
-    out_s, out_x, out_t = [], [], []
-    for drop in range(4):
-        w = [q for q in range(4) if q != drop]
-        A = np.array([[*sites.normals[q], -1.0] for q in w])
-        b = sites.offsets[w]
-        if abs(np.linalg.det(A)) < 1e-12:
-            continue
-        x, y, t = np.linalg.solve(A, b)
-        p = np.array([x, y])
-        if t < 0:
-            continue
-        if sites.normals[drop] @ p - sites.offsets[drop] < t * (1 - 1e-12):
-            continue
-        if n and np.min(np.linalg.norm(sites.centres - p, axis=1) - sites.radii) < t * (1 - 1e-12):
-            continue
-        tri = np.array([n + q for q in w])
-        u = -sites.normals[w]
-        if (u[1, 0] - u[0, 0]) * (u[2, 1] - u[0, 1]) - (u[1, 1] - u[0, 1]) * (u[2, 0] - u[0, 0]) < 0:
-            tri = tri[[0, 2, 1]]
-        out_s.append(tri)
-        out_x.append(p)
-        out_t.append(t)
-    return (np.array(out_s, np.int64).reshape(-1, 3), np.array(out_x).reshape(-1, 2), np.array(out_t))
-
-
-def _touch_angle(sites, x, site):
-    u = sites.project(x, site) - x
-    return np.arctan2(u[..., 1], u[..., 0])
-
-
-def assemble_triangles(sites, res, label) -> dict:
-    v = sites.n_sites
-    triples, xs, ts = res.vertex_sites, res.vertex_x, res.vertex_t
-    if sites.box is not None:
-        s3, x3, t3 = _three_side_vertices(sites)
-        triples, xs, ts = np.concatenate([triples, s3]), np.concatenate([xs, x3]), np.concatenate([ts, t3])
-    ties = res.vertex_tie
-    if sites.box is not None:
-        ties = np.concatenate([ties, np.ones(len(s3), bool)])  # cheap: at most four
-    tri = _canonical(triples)
-    codes = _codes(tri, v)
-    order = np.argsort(codes, kind="stable")
-    new_key = np.r_[True, codes[order][1:] != codes[order][:-1]] if len(codes) else np.zeros(0, bool)
-    first = order[new_key]
-    uniq = codes[first]
-    inverse = np.empty(len(codes), np.int64)
-    inverse[order] = np.cumsum(new_key) - 1
-    tie_u = np.zeros(len(uniq), bool)
-    tie_u[inverse[ties]] = True
-    count = np.bincount(inverse, minlength=len(uniq)).astype(float)
-    centre = np.stack([np.bincount(inverse, xs[:, 0], len(uniq)), np.bincount(inverse, xs[:, 1], len(uniq))], 1) / count[:, None]
-    radius = np.bincount(inverse, ts, len(uniq)) / count
-    tsites = tri[first]
-    split = np.full(len(uniq), -1)
-    split_lists = []
-    # co-circular sites: vertices that coincide are one polygon, fanned from its smallest site
-    cand = np.flatnonzero(tie_u)
-    cluster = np.full(len(uniq), -1)
-    cluster[cand] = _clusters(centre[cand], MERGE_RTOL * sites.scale)
-    sizes = np.bincount(cluster[cand], minlength=1) if len(cand) else np.zeros(1, int)
-    merged = cand[sizes[cluster[cand]] > 1] if len(cand) else cand
-    if len(merged):
-        keep = np.ones(len(uniq), bool)
-        keep[merged] = False
-        new_s, new_c, new_r, new_split = [tsites[keep]], [centre[keep]], [radius[keep]], [split[keep]]
-        order = np.argsort(cluster[merged], kind="stable")
-        groups = np.split(merged[order], np.flatnonzero(np.diff(cluster[merged][order])) + 1)
-        for gid, members in enumerate(groups):
-            poly = np.unique(tsites[members])
-            c = centre[members].mean(axis=0)
-            r = radius[members].mean()
-            ang = _touch_angle(sites, np.broadcast_to(c, (len(poly), 2)), poly)
-            poly = poly[np.argsort(ang)]
-            poly = np.roll(poly, -int(np.argmin(label[poly])))  # fan from the smallest input index
-            fan = np.stack([np.full(len(poly) - 2, poly[0]), poly[1:-1], poly[2:]], 1)
-            new_s.append(fan)
-            new_c.append(np.broadcast_to(c, (len(fan), 2)))
-            new_r.append(np.full(len(fan), r))
-            new_split.append(np.full(len(fan), gid if len(poly) > 3 else -1))
-            if len(poly) > 3:
-                split_lists.append(poly)
-        tsites, centre, radius, split = (np.concatenate(a) for a in (new_s, new_c, new_r, new_split))
-        # renumber split ids densely in order of appearance
-        ids = np.unique(split[split >= 0])
-        remap = np.full(len(groups), -1)
-        remap[ids] = np.arange(len(ids))
-        split = np.where(split >= 0, remap[np.maximum(split, 0)], -1)
-        split_lists = [split_lists[i] for i in range(len(split_lists))]
-    # a deterministic order: by the sorted site triple
-    order = np.argsort(_codes(_canonical(tsites), v), kind="stable")
-    tsites, centre, radius, split = tsites[order], centre[order], radius[order], split[order]
-    points = sites.project(centre[:, None, :], tsites)
-    indptr = np.concatenate([[0], np.cumsum([len(p) for p in split_lists])]).astype(np.int64)
-    flat = np.concatenate(split_lists).astype(np.int64) if split_lists else np.zeros(0, np.int64)
-    return dict(triangle_sites=tsites.astype(np.int64), triangle_points=points, triangle_center=centre,
-                triangle_radius=radius, triangle_split=split.astype(np.int64),
-                split_sites_indptr=indptr, split_sites=flat)
-
-
-# ---------------------------------------------------------------- channels
-
-def _preferred(a, b, n, label):
-    """The channel is kept from site a if a is its first site: discs before sides, then smaller input index."""
-    a_disc, b_disc = a < n, b < n
-    return (a_disc & ~b_disc) | ((a_disc == b_disc) & (label[a] < label[b]))
-
-
-def assemble_channels(sites, tri, hull, events, label) -> dict:
-    n, v = sites.n_discs, sites.n_sites
-    ts, pts, cen = tri["triangle_sites"], tri["triangle_points"], tri["triangle_center"]
-    T = len(ts)
-    # every (triangle, corner): its site, the site before it and after it (counterclockwise)
-    t_idx = np.repeat(np.arange(T), 3)
-    pos = np.tile(np.arange(3), T)
-    site = ts[t_idx, pos]
-    prev = ts[t_idx, (pos + 1) % 3]
-    nxt = ts[t_idx, (pos + 2) % 3]
-    touch = pts[t_idx, pos]
-    param = sites.parameter(touch, site)
-    # tie at one point (a fanned polygon): order by the previous site's touching point around the centre
-    u_self = touch - cen[t_idx]
-    u_prev = pts[t_idx, (pos + 1) % 3] - cen[t_idx]
-    order = np.argsort(param, kind="stable")
-    order = order[np.argsort(site[order], kind="stable")]
-    same = np.flatnonzero((site[order][1:] == site[order][:-1]) & (param[order][1:] == param[order][:-1]))
-    if len(same):
-        # ties at one point (a fanned polygon): by the previous site's touching point around the centre
-        run = np.unique(np.concatenate([same, same + 1]))
-        tie = np.mod(np.arctan2(u_prev[:, 1], u_prev[:, 0]) - np.arctan2(u_self[:, 1], u_self[:, 0]), TWO_PI)
-        sub = order[run]
-        order[run] = sub[np.lexsort((tie[sub], param[sub], site[sub]))]
-    site, prev, nxt, param, t_idx, pos = site[order], prev[order], nxt[order], param[order], t_idx[order], pos[order]
-    m = len(site)
-    start = np.flatnonzero(np.r_[True, site[1:] != site[:-1]]) if m else np.zeros(0, np.int64)
-    size = np.diff(np.r_[start, m]).astype(np.int64)
-    group_start = np.repeat(start, size)
-    group_end = np.repeat(start + size, size)
-    succ = np.arange(m) + 1
-    wrap = succ == group_end
-    succ[wrap] = group_start[wrap]
-    is_side = site >= n
-    joined = (nxt == prev[succ]) & ~(wrap & is_side)
-    # an unbounded cell: where its edge leaves to infinity, the two triangles are not joined
-    for i, ang in zip(events.hull_sites[events.hull_kind > 0, 0], events.hull_angle[events.hull_kind > 0]):
-        lo, hi = np.searchsorted(site, i), np.searchsorted(site, i, side="right")
-        if hi > lo:
-            k = lo + (np.searchsorted(param[lo:hi], np.angle(np.exp(1j * ang))) - 1) % (hi - lo)
-            joined[k] = False
-    rows = []  # (a, b, t0, t1, alpha, beta)
-
-    def extent(a, lo, hi):
-        return np.where(a < n, lo + np.mod(hi - lo, TWO_PI), hi)
-
-    # finite channels
-    j = np.flatnonzero(joined)
-    rows.append((site[j], nxt[j], t_idx[j], t_idx[succ[j]], param[j], extent(site[j], param[j], param[succ[j]])))
-    # an open end: a hull end (discs) or a box corner (sides)
-    o = np.flatnonzero(~joined)
-    a, e, p_ = site[o], nxt[o], prev[succ[o]]
-    alpha_o, beta_o = param[o], np.empty(len(o))
-    alpha_i, beta_i = np.empty(len(o)), param[succ[o]]
-    disc = a < n
-    if disc.any():
-        phi, w = positive_arc(*sinusoids(sites, a[disc], e[disc]))
-        beta_o[disc] = alpha_o[disc] + np.mod(phi + w - alpha_o[disc], TWO_PI)
-        phi, w = positive_arc(*sinusoids(sites, a[disc], p_[disc]))
-        alpha_i[disc] = phi - w
-        beta_i[disc] = alpha_i[disc] + np.mod(beta_i[disc] - alpha_i[disc], TWO_PI)
-    if (~disc).any():
-        seg = sites.side_segments()[a[~disc] - n]
-        nrm = sites.normals[a[~disc] - n]
-        tau = np.stack([-nrm[:, 1], nrm[:, 0]], 1)
-        beta_o[~disc] = np.einsum("ij,ij->i", seg[:, 0], tau)  # the corner where the side starts
-        alpha_i[~disc] = np.einsum("ij,ij->i", seg[:, 1], tau)
-    rows.append((a, e, t_idx[o], np.full(len(o), -1), alpha_o, beta_o))
-    rows.append((a, p_, np.full(len(o), -1), t_idx[succ[o]], alpha_i, beta_i))
-    ca, cb, c0, c1, al, be = (np.concatenate(x) for x in zip(*rows))
-    mine = _preferred(ca, cb, n, label)
-    agree = _twins_agree(t_idx, pos, succ, joined)
-    ca, cb, c0, c1, al, be = ca[mine], cb[mine], c0[mine], c1[mine], al[mine], be[mine]
-    # channels with no triangle at all: both ends on the hull (collinear discs, N = 2)
-    if hull is not None and len(hull.sites) > 1:
-        s = hull.sites
-        hp = np.sort(np.stack([s, np.roll(s, -1)], 1), axis=1)
-        hp = hp[hp[:, 0] != hp[:, 1]]
-        open_ends = np.concatenate([np.sort(np.stack([ca, cb], 1)[c0 < 0], axis=1),
-                                    np.sort(np.stack([ca, cb], 1)[c1 < 0], axis=1)])
-        left = _multiset_minus(hp, open_ends)
-        pairs, cnt = np.unique(left, axis=0, return_counts=True) if len(left) else (np.zeros((0, 2), int), np.zeros(0, int))
-        if np.any(cnt % 2):
-            agree = False
-        fa = np.repeat(pairs[:, 0], cnt // 2)
-        fb = np.repeat(pairs[:, 1], cnt // 2)
-        swap = label[fa] > label[fb]  # the first site is the smaller input index
-        fa, fb = np.where(swap, fb, fa), np.where(swap, fa, fb)
-        if len(fa):
-            phi, w = positive_arc(*sinusoids(sites, fa, fb))
-            ca, cb = np.concatenate([ca, fa]), np.concatenate([cb, fb])
-            c0, c1 = np.concatenate([c0, -np.ones(len(fa), int)]), np.concatenate([c1, -np.ones(len(fa), int)])
-            al, be = np.concatenate([al, phi - w]), np.concatenate([be, phi + w])
-    channel_sites = np.stack([ca, cb], 1).astype(np.int64)
-    channel_range = np.stack([al, be], 1)
-    corners = _channel_corners(sites, ts, pts, ca, cb, c0, c1, al, be)
-    # which side of each end triangle a channel is
-    tri_ch = np.full((T, 3), -1, np.int64)
-    claimed_twice = False
-    for end in (c0, c1):
-        has = np.flatnonzero(end >= 0)
-        t = end[has]
-        s3 = ts[t]
-        side_ok = ((s3 == ca[has, None]) & (np.roll(s3, -1, axis=1) == cb[has, None])) | \
-                  ((s3 == cb[has, None]) & (np.roll(s3, -1, axis=1) == ca[has, None]))
-        k = np.argmax(side_ok, axis=1)
-        if np.any(tri_ch[t, k] >= 0):
-            claimed_twice = True
-        tri_ch[t, k] = has
-    indptr, site_ch = _site_channels(channel_sites, v)
-    consistent = bool(agree and not claimed_twice)
-    return dict(channel_sites=channel_sites, channel_triangles=np.stack([c0, c1], 1).astype(np.int64),
-                channel_range=channel_range, channel_corners=corners, triangle_channels=tri_ch,
-                site_channels_indptr=indptr, site_channels=site_ch, consistent=consistent)
-
-
-def _channel_corners(sites, ts, pts, ca, cb, c0, c1, al, be):
-    """J(alpha,0), J(beta,0), J(beta,1), J(alpha,1): at a triangle end these are
-    that triangle's touching points (shared exactly); open ends are evaluated."""
-    corners = np.empty((len(ca), 4, 2))
-    for end, (ka, kb), s in ((c0, (0, 3), al), (c1, (1, 2), be)):
-        t = np.flatnonzero(end >= 0)
-        tri = ts[end[t]]
-        ia = np.argmax(tri == ca[t, None], axis=1)
-        ib = np.argmax(tri == cb[t, None], axis=1)
-        corners[t, ka] = pts[end[t], ia]
-        corners[t, kb] = pts[end[t], ib]
-        o = np.flatnonzero(end < 0)
-        if len(o):
-            corners[o, ka], corners[o, kb] = channel_points(sites, ca[o], cb[o], s[o])
-    return corners
-
-
-def _twins_agree(t_idx, pos, succ, joined) -> bool:
-    """Both sites of every channel see it: the pair (T_a -> T_b) around site s
-    with edge site e must be the pair (T_b -> T_a) around e, and an open end
-    around s an open end around e (checked by position, no sorting)."""
-    m = len(t_idx)
-    if not m:
-        return True
-    at = np.empty(m, np.int64)
-    at[t_idx * 3 + pos] = np.arange(m)  # sorted position of each (triangle, corner)
-    pred = np.empty(m, np.int64)
-    pred[succ] = np.arange(m)
-    ta, pa = t_idx, pos
-    tb, pb = t_idx[succ], pos[succ]
-    # e is the corner after s in T_a ((pos+2)%3) and before s in T_b ((pos+1)%3)
-    e_in_b = at[tb * 3 + (pb + 1) % 3]
-    e_in_a = at[ta * 3 + (pa + 2) % 3]
-    j = joined
-    ok_joined = (succ[e_in_b[j]] == e_in_a[j]).all() and joined[e_in_b[j]].all()
-    o = ~joined
-    ok_open = (~joined[pred[e_in_a[o]]]).all() and (~joined[e_in_b[o]]).all()
-    return bool(ok_joined and ok_open)
-
-
-def _multiset_minus(a, b):
-    """Rows of a minus rows of b, as multisets (both (k, 2) int)."""
-    if not len(b):
-        return a
-    ua, ca_ = np.unique(a, axis=0, return_counts=True) if len(a) else (np.zeros((0, 2), int), np.zeros(0, int))
-    ub, cb_ = np.unique(b, axis=0, return_counts=True)
-    out = []
-    bmap = {tuple(r): c for r, c in zip(ub.tolist(), cb_.tolist())}
-    for r, c in zip(ua.tolist(), ca_.tolist()):
-        left = c - bmap.get(tuple(r), 0)
-        out += [r] * max(left, 0)
-    return np.array(out, dtype=np.int64).reshape(-1, 2)
