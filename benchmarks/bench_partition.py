@@ -295,12 +295,16 @@ def size_mode(a, gd) -> int:
         row = {"n": n, "cgal": {k: v for k, v in c.items()}}
         if gd:
             print(f"N={n}: gdmesh partition ...", file=sys.stderr, flush=True)
-            g = run_gdmesh(gd, csv, data / f"{csv.stem}.npz", data, extra=a.gdmesh_args)
+            extra = list(a.gdmesh_args)
+            if a.box:  # the lattice's own box: what users mesh (counts then differ from CGAL's plane)
+                _, box = make_discs.make_discs(n, seed=a.seed)
+                extra += ["--box", ",".join(repr(float(v)) for v in box)]
+            g = run_gdmesh(gd, csv, data / f"{csv.stem}.npz", data, extra=extra)
             t = len(g["triangles"])
             row["gdmesh"] = {"wall_s": g["wall_s"], "cpu_s": g["cpu_s"], "rss_mb": g["rss_mb"],
                              "T": t}
-            row["count_ok"] = t == c["finite_faces"]
-            if ctxt is not None:
+            row["count_ok"] = a.box or t == c["finite_faces"]
+            if ctxt is not None and not a.box:
                 cmp = compare_triples(read_triples_txt(ctxt), g["triangles"], n)
                 row["triples_ok"] = cmp["only_cgal"] == 0 and cmp["only_gdmesh"] == 0
                 row["triples"] = {k: v for k, v in cmp.items() if not k.endswith("_rows")}
@@ -322,7 +326,7 @@ def size_mode(a, gd) -> int:
         )
         if "gdmesh" in r:
             g = r["gdmesh"]
-            agree = "yes" if r["count_ok"] else "NO"
+            agree = ("box" if a.box else "yes") if r["count_ok"] else "NO"
             if "triples_ok" in r:
                 agree += "+set" if r["triples_ok"] else " set-NO"
             line += (
@@ -419,6 +423,8 @@ def main(argv=None) -> int:
                     help="extra arguments for gdmesh partition (one quoted string)")
     ap.add_argument("--cgal-args", type=shlex.split, default=[],
                     help='extra arguments for the CGAL peer, e.g. "--hierarchy"')
+    ap.add_argument("--box", action="store_true",
+                    help="run gdmesh in box mode on the lattice's box (no count comparison then)")
     ap.add_argument("--triples", action="store_true",
                     help="size mode: also compare the sets of triples")
     ap.add_argument("--compare-triples", metavar="FILE.csv",
