@@ -43,9 +43,9 @@ def cli(verbose: int, quiet: int):
 
 
 def _register():
-    from gdmesh.cli import generate, info, partition
+    from gdmesh.cli import generate, info, mesh, partition
 
-    for module in (info, partition, generate):
+    for module in (info, partition, generate, mesh):
         cli.add_command(module.command)
 
 

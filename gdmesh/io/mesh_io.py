@@ -1,4 +1,8 @@
-"""Mesh files: Gmsh .msh (4.1 or 2.2, ASCII), written directly as text.
+"""Mesh files: Gmsh .msh (4.1 or 2.2, ASCII), VTK .vtu (ASCII), XDMF .xdmf + .h5 (orders 1, 2).
+
+XDMF: one grid "mesh"; a single cell type gives a plain topology (what dolfinx
+reads); the arrays are in OUT.h5
+under /mesh (geometry, topology, material, part, site).
 
 Deterministic (the same mesh gives the same bytes) and atomic (gdmesh.io.atomic).
 Node tags are 1..n in mesh order; 2D cells come first, grouped by physical
@@ -7,8 +11,10 @@ exactly one physical group: ``matrix`` (channels, triangles) or its
 inclusion's material; the sides are the line groups bottom, right, top, left.
 The integer cell data ``material`` (the physical id), ``part`` (0 inclusion
 interior, 1 channel, 2 triangle) and ``site`` (inclusion index for part 0,
-else -1) are $ElementData sections over the 2D cells (gmsh reads them as
-views, meshio as cell data).
+else -1) are $ElementData sections over all elements (gmsh reads them as
+views, meshio as cell data); the side lines carry their physical id as
+material, and part = site = -1. Version 2.2 files carry the physical
+groups only: meshio 5.3's 2.2 reader fails on any $ElementData section.
 """
 
 from __future__ import annotations
@@ -17,16 +23,37 @@ from pathlib import Path
 
 import numpy as np
 
-from gdmesh.io.atomic import atomic_output
+from gdmesh.io.atomic import atomic_output, atomic_path
 from gdmesh.mesh.reference import GMSH_TYPE, LINE_TYPE
 
 CELL_DATA = ("material", "part", "site")
-FORMATS = {".msh": "msh"}
+FORMATS = {".msh": "msh", ".vtu": "vtu", ".xdmf": "xdmf"}
+# VTK cell types (linear for order 1, Lagrange above) and the VTK node order as
+# positions in Gmsh's: triangles agree up to order 3; the order 3 quad differs in
+# the directions of edges 2 and 3 (VTK runs them 3 -> 2 and 0 -> 3) and in its
+# interior nodes (VTK: lexicographic).
+VTK_TYPE = {("tri", 1): 5, ("quad", 1): 9, ("tri", 2): 69, ("quad", 2): 70, ("tri", 3): 69, ("quad", 3): 70}
+VTK_FROM_GMSH = {("quad", 3): [0, 1, 2, 3, 4, 5, 6, 7, 9, 8, 11, 10, 12, 13, 15, 14]}
+
+
+def _table(arr, item: str, sep: str = " ", end: str = "\n", chunk: int = 65536) -> str:
+    """Rows of a 2D array as text: ``item`` (e.g. "%d", "%r") per entry; no trailing newline."""
+    arr = np.asarray(arr)
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    if not len(arr):
+        return ""
+    row = sep.join([item] * arr.shape[1])
+    out = []
+    for k in range(0, len(arr), chunk):
+        part = arr[k:k + chunk]
+        out.append((end.join([row] * len(part))) % tuple(part.reshape(-1).tolist()))
+    return end.join(out)
 
 
 def _fmt_nodes(tags, xy):
-    lines = [f"{t} {x!r} {y!r} 0" for t, (x, y) in zip(tags.tolist(), xy.tolist())]
-    return "\n".join(lines)
+    return _table(np.concatenate([tags[:, None].astype(object), xy.astype(object),
+                                  np.zeros((len(xy), 1), dtype=object)], axis=1), "%r")
 
 
 def _cells_2d(mesh):
@@ -40,10 +67,10 @@ def _cells_2d(mesh):
     return out
 
 
-def _rows(first_tag, conn):
+def _rows(first_tag, conn, extra=()):
     tags = np.arange(first_tag, first_tag + len(conn))
-    arr = np.concatenate([tags[:, None], conn + 1], axis=1)
-    return "\n".join(" ".join(map(str, r)) for r in arr.tolist())
+    cols = [tags[:, None]] + [np.full((len(conn), 1), x) for x in extra] + [conn + 1]
+    return _table(np.concatenate(cols, axis=1).astype(np.int64), "%d")
 
 
 def msh_text(mesh, version: str = "4.1") -> str:
@@ -69,30 +96,29 @@ def msh_text(mesh, version: str = "4.1") -> str:
         tag = 1
         for pid, kind, conn, *_ in cells:
             t = GMSH_TYPE[(kind, p)]
-            rows.append("\n".join(f"{tag + k} {t} 2 {pid} {pid} " + " ".join(map(str, (r + 1).tolist()))
-                                  for k, r in enumerate(conn)))
+            rows.append(_rows(tag, conn, (t, 2, pid, pid)))
             tag += len(conn)
         for nm, pid, conn in sides:
             t = LINE_TYPE[p]
-            rows.append("\n".join(f"{tag + k} {t} 2 {pid} {pid} " + " ".join(map(str, (r + 1).tolist()))
-                                  for k, r in enumerate(conn)))
+            rows.append(_rows(tag, conn, (t, 2, pid, pid)))
             tag += len(conn)
         out.append(f"$Elements\n{n_el}\n" + "\n".join(r for r in rows if r) + "\n$EndElements")
     else:
         # entities: one surface per 2D physical group, one curve per side
         ent = [f"0 {len(sides)} {len(used2)} 0"]
-        lo, hi = nodes.min(axis=0), nodes.max(axis=0)
+        lo, hi = nodes.min(axis=0).tolist(), nodes.max(axis=0).tolist()
         surf_tag = {}
         for k, (nm, pid, conn) in enumerate(sides):
-            a, b = nodes[conn.reshape(-1)].min(axis=0), nodes[conn.reshape(-1)].max(axis=0)
+            a, b = nodes[conn.reshape(-1)].min(axis=0).tolist(), nodes[conn.reshape(-1)].max(axis=0).tolist()
             ent.append(f"{k + 1} {a[0]!r} {a[1]!r} 0 {b[0]!r} {b[1]!r} 0 1 {pid} 0")
         for k, pid in enumerate(used2):
             surf_tag[pid] = k + 1
             ent.append(f"{k + 1} {lo[0]!r} {lo[1]!r} 0 {hi[0]!r} {hi[1]!r} 0 1 {pid} 0")
         out.append("$Entities\n" + "\n".join(ent) + "\n$EndEntities")
         first = surf_tag[used2[0]] if used2 else 1
-        out.append(f"$Nodes\n1 {n} 1 {n}\n2 {first} 0 {n}\n" + "\n".join(map(str, range(1, n + 1))) + "\n" +
-                   "\n".join(f"{x!r} {y!r} 0" for x, y in nodes.tolist()) + "\n$EndNodes")
+        xyz = np.concatenate([nodes, np.zeros((n, 1))], axis=1)
+        out.append(f"$Nodes\n1 {n} 1 {n}\n2 {first} 0 {n}\n" + _table(np.arange(1, n + 1), "%d") + "\n" +
+                   _table(xyz, "%r") + "\n$EndNodes")
         blocks = []
         tag = 1
         for pid, kind, conn, *_ in cells:
@@ -102,11 +128,106 @@ def msh_text(mesh, version: str = "4.1") -> str:
             blocks.append(f"1 {k + 1} {LINE_TYPE[p]} {len(conn)}\n" + _rows(tag, conn))
             tag += len(conn)
         out.append(f"$Elements\n{len(blocks)} {n_el} 1 {n_el}\n" + "\n".join(blocks) + "\n$EndElements")
-    for name in CELL_DATA:
-        vals = np.concatenate([c[3 + CELL_DATA.index(name)] for c in cells]) if cells else np.zeros(0, int)
-        body = "\n".join(f"{k + 1} {v}" for k, v in enumerate(vals.tolist()))
+    for name in CELL_DATA if version == "4.1" else ():
+        k = CELL_DATA.index(name)
+        vals = [c[3 + k] for c in cells] + \
+            [np.full(len(conn), pid if name == "material" else -1) for _, pid, conn in sides]
+        vals = np.concatenate(vals) if vals else np.zeros(0, int)
+        body = _table(np.stack([np.arange(1, len(vals) + 1), vals], axis=1).astype(np.int64), "%d")
         out.append(f'$ElementData\n1\n"{name}"\n1\n0.0\n3\n0\n1\n{len(vals)}\n{body}\n$EndElementData')
     return "\n".join(out) + "\n"
+
+
+def _vtk_conn(kind, order, conn):
+    perm = VTK_FROM_GMSH.get((kind, order))
+    return conn if perm is None else conn[:, perm]
+
+
+def vtu_text(mesh) -> str:
+    """VTK XML unstructured grid (ASCII) of the 2D cells, VTK Lagrange cells in VTK node order."""
+    p = mesh.order
+    conns = [_vtk_conn(b.kind, p, b.conn) for b in mesh.blocks]
+    types = np.concatenate([np.full(len(b.conn), VTK_TYPE[(b.kind, p)]) for b in mesh.blocks])
+    flat = np.concatenate([c.reshape(-1) for c in conns])
+    offsets = np.cumsum(np.concatenate([np.full(len(c), c.shape[1]) for c in conns]))
+    n, m = len(mesh.nodes), len(types)
+
+    def arr(typ, name, values, comps=None):
+        attr = f' NumberOfComponents="{comps}"' if comps else ""
+        body = _table(values, "%r" if typ.startswith("Float") else "%d")
+        return f'<DataArray type="{typ}" Name="{name}"{attr} format="ascii">\n{body}\n</DataArray>'
+
+    pts = np.concatenate([mesh.nodes, np.zeros((n, 1))], axis=1)
+    data = "\n".join(arr("Int32", name, np.concatenate([getattr(b, name) for b in mesh.blocks]).astype(np.int64))
+                     for name in CELL_DATA)
+    return "\n".join([
+        '<?xml version="1.0"?>',
+        '<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian" header_type="UInt64">',
+        "<UnstructuredGrid>",
+        f'<Piece NumberOfPoints="{n}" NumberOfCells="{m}">',
+        "<Points>", arr("Float64", "Points", pts, 3), "</Points>",
+        "<Cells>", arr("Int64", "connectivity", flat.reshape(-1, 1)), arr("Int64", "offsets", offsets),
+        arr("UInt8", "types", types), "</Cells>",
+        "<CellData>", data, "</CellData>",
+        "</Piece>", "</UnstructuredGrid>", "</VTKFile>", ""])
+
+
+# XDMF topology names of single-type grids: one grid of one cell type, which
+# every reader (dolfinx included) takes; a "Mixed" topology is not written
+XDMF_NAME = {("tri", 1): "Triangle", ("quad", 1): "Quadrilateral", ("tri", 2): "Triangle_6",
+             ("quad", 2): "Quadrilateral_9"}
+
+
+def xdmf_arrays(mesh) -> dict:
+    """The HDF5 datasets of the XDMF file: geometry, topology, the cell data."""
+    p = mesh.order
+    if p > 2:
+        raise ValueError("XDMF has no cells of order 3 (use .msh or .vtu)")
+    blocks = [b for b in mesh.blocks if len(b.conn)]
+    if len(blocks) != 1:
+        raise ValueError("XDMF holds one cell type: build the mesh with cells='tri'")
+    out = {"geometry": np.ascontiguousarray(mesh.nodes, dtype=np.float64),
+           "topology": np.ascontiguousarray(blocks[0].conn, dtype=np.int64)}
+    for name in CELL_DATA:
+        out[name] = np.concatenate([getattr(b, name) for b in blocks]).astype(np.int32)
+    return out
+
+
+def xdmf_text(mesh, h5_name: str) -> str:
+    p = mesh.order
+    arrays = xdmf_arrays(mesh)
+    blocks = [b for b in mesh.blocks if len(b.conn)]
+    m = sum(len(b.conn) for b in blocks)
+    top = arrays["topology"]
+    ttype = XDMF_NAME[(blocks[0].kind, p)]
+    tdims = f"{top.shape[0]} {top.shape[1]}"
+
+    def item(name, dims, ntype, prec):
+        return (f'<DataItem Dimensions="{dims}" NumberType="{ntype}" Precision="{prec}" Format="HDF">'
+                f"{h5_name}:/mesh/{name}</DataItem>")
+    attrs = "\n".join(f'<Attribute Name="{nm}" AttributeType="Scalar" Center="Cell">{item(nm, m, "Int", 4)}'
+                      "</Attribute>" for nm in CELL_DATA)
+    return "\n".join([
+        '<?xml version="1.0"?>', '<Xdmf Version="3.0">', "<Domain>", '<Grid Name="mesh" GridType="Uniform">',
+        f'<Topology TopologyType="{ttype}" NumberOfElements="{m}">{item("topology", tdims, "Int", 8)}</Topology>',
+        f'<Geometry GeometryType="XY">{item("geometry", f"{len(mesh.nodes)} 2", "Float", 8)}</Geometry>',
+        attrs, "</Grid>", "</Domain>", "</Xdmf>", ""])
+
+
+def write_xdmf(mesh, path: str) -> None:
+    """OUT.xdmf and OUT.h5 beside it (both atomic; the .h5 appears first)."""
+    import h5py
+
+    target = Path(path)
+    h5 = target.with_suffix(".h5")
+    arrays = xdmf_arrays(mesh)
+    with atomic_path(str(h5)) as tmp:
+        with h5py.File(tmp, "w", track_order=True) as f:
+            g = f.create_group("mesh")
+            for name, a in arrays.items():
+                g.create_dataset(name, data=a)
+    with atomic_output(str(target), binary=True) as f:
+        f.write(xdmf_text(mesh, h5.name).encode("ascii"))
 
 
 def write_mesh(mesh, path: str, fmt: str | None = None, msh_version: str = "4.1") -> None:
@@ -119,5 +240,12 @@ def write_mesh(mesh, path: str, fmt: str | None = None, msh_version: str = "4.1"
         text = msh_text(mesh, msh_version)
         with atomic_output(path, binary=True) as f:
             f.write(text.encode("ascii"))
+    elif fmt == "xdmf":
+        if path == "-":
+            raise ValueError("XDMF needs a file name (it writes OUT.xdmf and OUT.h5)")
+        write_xdmf(mesh, path)
+    elif fmt == "vtu":
+        with atomic_output(path, binary=True) as f:
+            f.write(vtu_text(mesh).encode("ascii"))
     else:
         raise ValueError(f"unknown mesh format {fmt!r}")

@@ -1,22 +1,36 @@
-"""The minimal conforming curved mesh of a box-mode partition.
+"""The conforming curved mesh of a box-mode partition (the minimal one by default).
 
 Cells (all placed by the exact element maps, gdmesh.elements.maps):
-- channel (a, b) with a disc: one layer of curved quadrilaterals, the range
-  [alpha, beta] cut into n equal parts of s, n the smallest count for which
-  no arc on a (angle s) nor on disc b (angle of proj_b(x(s))) exceeds the
-  maximum angle. Cell (xi, eta) in [-1, 1]^2 -> J(s_i + (eta+1)/2 (s_{i+1} - s_i), (xi+1)/2).
-  A channel between two box sides is straight: one quad, or one triangle at a
-  box corner (where the side lam = const collapses to the corner).
-- triangle: the straight triangle over its touching points (barycentric).
+- channel (a, b) with a disc: K layers (default 1) of curved quadrilaterals,
+  the range [alpha, beta] cut into n equal parts of s, n the smallest count for
+  which no arc on a (angle s) nor on disc b (angle of proj_b(x(s))) exceeds the
+  maximum angle. Cell (i, j), (xi, eta) in [-1, 1]^2 ->
+  J(s_i + (eta+1)/2 (s_{i+1} - s_i), (j + (xi+1)/2) / K).
+  A channel between two box sides is straight: quads, or at a box corner (where
+  its side lam = const collapses to the corner) a triangle.
+- triangle: the straight triangle over its touching points (barycentric), cut
+  regularly into K^2 triangles whose side points are the channel ends' lam = j / K.
 - disc interior: a fan of curved triangles from the centre c, one per arc of
   the disc's boundary cut by its channels. The arc takes the nodes the channel
   puts on it: with A(t) = J(s_p + t (s_q - s_p), lam_side) (lam_side 0 on site
   a, 1 on site b), the fan cell maps barycentric (l0, l1, l2) to
   c + (1 - l0) (A(l2 / (l1 + l2)) - c). So disc b of a channel sees exactly
   the channel's (not equispaced) angles.
-- ``cells="tri"``: every quad is cut along its diagonal 0-2 into two triangles
-  mapped through the same J (the parameter square cut in two), so they are as
-  valid as the quad.
+- ``cells="tri"``: every channel quad is cut along one diagonal into two
+  triangles mapped through the same J (its parameter square cut in two). A cut
+  is taken only if both triangles are certainly valid (every Bernstein
+  coefficient of det J positive, gmsh's criterion); where neither diagonal
+  passes (thin cells whose width changes fast), the channel piece is cut
+  twice as fine along s, until all pass (refinement only where needed).
+- ``size=H``: no cell edge longer than H (curve length): channel pieces cut
+  along s until every side on a and b is within H / sqrt 2, K raised until
+  every segment across a channel (at the subdivision points; the triangles'
+  sides are such segments) and every side of a box-corner triangle is within
+  H / K (H / (K sqrt 2) for triangles only), and each disc cut into
+  R = ceil(r sqrt 2 / H) rings: ring vertices on the spokes at radius j / R,
+  the polar fan map c + rho (A(t) - c), a small fan triangle inside and two
+  triangles per ring cell. The sqrt 2 keeps the diagonals of the cells cut in
+  two within H. K is global (a triangle's three sides must have K parts each).
 Zero-length channels (co-circular splits) give no cells: the two triangles
 at their ends share that side directly.
 
@@ -25,9 +39,20 @@ zero-length channels), the box corners, the channels' inner subdivision points
 and the disc centres. Edge nodes are numbered once per edge (sorted corner
 pair, np.unique), interior nodes per cell. Everything is vectorized over cells.
 
-Touching discs (a channel of zero width inside its range) are not handled by
-this slice: the quad across the contact point would be degenerate, so
-build_mesh refuses them (MeshError) rather than emit an invalid cell.
+Touching sites (a channel of zero width at one point s* inside its range,
+disc-disc or disc-side, gap <= 1e-9 of the input size as in validation): the
+mesh keeps the exact geometry and meets the cusp with a vertex at the contact
+point. The channel is cut at s* into two pieces; the cell on each side of s*
+is a curved triangle (A, B, C) with C the contact point: the collapsed quad,
+(l0, l1, l2) -> J(s_i + l2 (s* - s_i), l1 / (l0 + l1)). Its sides on a and b
+are tangent at C, so its Jacobian vanishes at C (and only there). gmsh's
+minSICN of these cusp cells (two per contact and layer), a bound that includes
+the corner C, is therefore about 0: positive at orders 1 and 2, slightly
+negative at order 3 (-2e-3 on samples/touching.csv) because the cubic arcs
+of a and b cross at C at a tiny angle. det J > 0 at every Gauss point of
+every cell, and every cell without a corner at a contact has minSICN > 0.
+The two discs' fans have an ordinary vertex at C. (Cutting the cusp off
+instead would change the geometry or the inclusions' contact.)
 """
 
 from __future__ import annotations
@@ -45,7 +70,7 @@ from gdmesh.geometry.sites import SIDE_NAMES
 from gdmesh.mesh.reference import reference_nodes
 
 PART_INCLUSION, PART_CHANNEL, PART_TRIANGLE = 0, 1, 2
-SAMPLES = 64  # per channel, to find the largest angular rate on disc b
+SAMPLES = 16  # per channel piece, to find the largest angular rate on disc b
 
 
 class MeshError(GdmeshError):
@@ -88,24 +113,117 @@ class _Group:
     site: np.ndarray  # (m,)
 
 
-def _subdivisions(part, ch, max_angle):
-    """Number of equal parts of s for channels ``ch`` (a disc, b disc or side)."""
+def _subdivisions(part, ch, s0, s1, max_angle, h=None):
+    """Number of equal parts of s in [s0, s1] of channels ``ch`` so that no arc on site a
+    (angle s) nor on disc b (angle of proj_b(x(s))) exceeds max_angle and, with ``h``, no
+    side (arc length on a disc, length on a box side) exceeds h. Started from the largest
+    sampled rate on b, then checked at the actual subdivision points and raised until true."""
     sites = part.sites
-    rng = part.channel_range[ch]
-    length = rng[:, 1] - rng[:, 0]
+    nd = sites.n_discs
+    length = s1 - s0
     a, b = part.channel_sites[ch, 0], part.channel_sites[ch, 1]
-    n = np.where(a < sites.n_discs, np.ceil(length / max_angle), 1.0)
-    bdisc = np.flatnonzero(b < sites.n_discs)
-    if len(bdisc):
-        t = np.linspace(0.0, 1.0, SAMPLES + 1)
-        s = rng[bdisc, :1] + t[None, :] * length[bdisc, None]
-        _, pb = channel_points(sites, a[bdisc, None], b[bdisc, None], s)
-        v = pb - sites.centres[b[bdisc]][:, None, :]
+    ra = np.where(a < nd, sites.radii[np.minimum(a, nd - 1)] if nd else 1.0, 1.0)
+    n = np.where(a < nd, np.ceil(length / max_angle), 1.0)
+    if h is not None:
+        n = np.maximum(n, np.ceil(length * ra / h))  # s is the angle on a disc, the length on a side
+    bdisc = b < nd
+    rb = np.where(bdisc, sites.radii[np.minimum(b, nd - 1)] if nd else 1.0, 1.0)
+
+    def b_sides(idx, t):
+        """Angles (b a disc) or lengths (b a side) of b's sides between parameters t (k, q)."""
+        s = s0[idx, None] + t * length[idx, None]
+        _, pb = channel_points(sites, a[idx, None], b[idx, None], s)
+        v = pb - sites.centres[np.minimum(b[idx], max(nd - 1, 0))][:, None, :]
         th = np.arctan2(v[..., 1], v[..., 0])
-        dth = np.abs(np.angle(np.exp(1j * np.diff(th, axis=1))))
-        nb = np.ceil(dth.max(axis=1) * SAMPLES / max_angle)
-        n[bdisc] = np.maximum(n[bdisc], nb)
-    return np.maximum(n, 1).astype(np.int64)
+        ang = np.abs(np.angle(np.exp(1j * np.diff(th, axis=1))))
+        seg = np.linalg.norm(np.diff(pb, axis=1), axis=2)
+        return np.where(bdisc[idx, None], ang, 0.0), np.where(bdisc[idx, None], rb[idx, None] * ang, seg)
+
+    def need(ang, ln):
+        k = ang / max_angle
+        if h is not None:
+            k = np.maximum(k, ln / h)
+        return k
+
+    idx = np.flatnonzero(bdisc | (h is not None))
+    if len(idx):
+        t = np.broadcast_to(np.linspace(0.0, 1.0, SAMPLES + 1), (len(idx), SAMPLES + 1))
+        ang, ln = b_sides(idx, t)
+        n[idx] = np.maximum(n[idx], np.ceil(need(ang, ln).max(axis=1) * SAMPLES))
+    n = np.maximum(n, 1).astype(np.int64)
+    for _ in range(8):  # the actual sides at the chosen points
+        if not len(idx):
+            break
+        counts = n[idx]
+        width = int(counts.max()) + 1
+        t = np.minimum(np.arange(width)[None, :] / counts[:, None], 1.0)
+        ang, ln = b_sides(idx, t)
+        over = need(ang, ln).max(axis=1) * (1 + 1e-9)
+        bad = over > 1.0
+        if not bad.any():
+            break
+        n[idx[bad]] = np.maximum(n[idx[bad]] + 1, np.ceil(n[idx[bad]] * over[bad])).astype(np.int64)
+    return n
+
+
+def _layers_for(part, pc, ps0, ps1, n_sub, corner_channels, box_corners, h):
+    """Smallest K for which every segment across a channel at its subdivision points (and the
+    triangles' sides, which are channel ends) and every side of a box-corner triangle,
+    divided by K, is at most h."""
+    longest = 0.0
+    if len(pc):
+        width = int(n_sub.max()) + 1
+        t = np.minimum(np.arange(width)[None, :] / n_sub[:, None], 1.0)
+        s = ps0[:, None] + t * (ps1 - ps0)[:, None]
+        pa, pb = channel_points(part.sites, part.channel_sites[pc, 0, None], part.channel_sites[pc, 1, None], s)
+        longest = float(np.linalg.norm(pb - pa, axis=2).max())
+    longest = max(longest, float(np.linalg.norm(part.triangle_points - np.roll(part.triangle_points, 1, axis=1),
+                                                axis=2).max()) if part.n_triangles else 0.0)
+    # the corner triangle's sides on the walls: from the corner to its other two points (4 channels)
+    for e in corner_channels:
+        pts = part.channel_corners[e]
+        corner = box_corners[np.argmin(np.linalg.norm(box_corners[:, None] - pts[None], axis=2).min(axis=1))]
+        longest = max(longest, float(np.linalg.norm(pts - corner, axis=1).max()))
+    return max(1, int(np.ceil(longest / h * (1 + 1e-9))))
+
+
+CONTACT_RTOL = 1e-9  # a channel narrower than this (times the input size) is a contact (as validate's touching)
+
+
+def _contacts(part, ch):
+    """s* of the contact point of each channel whose sites touch (width <= CONTACT_RTOL), else NaN.
+
+    Disc-disc: the direction from c_a to c_b; disc-side: the direction -n of the side."""
+    sites = part.sites
+    nd = sites.n_discs
+    a, b = part.channel_sites[ch, 0], part.channel_sites[ch, 1]
+    rng = part.channel_range[ch]
+    out = np.full(len(ch), np.nan)
+    disc_a = a < nd
+    if not disc_a.any():
+        return out
+    ca, ra = sites.centres[np.where(disc_a, a, 0)], sites.radii[np.where(disc_a, a, 0)]
+    bi = np.where(b < nd, b, 0)
+    gap_disc = np.linalg.norm(sites.centres[bi] - ca, axis=1) - ra - sites.radii[bi]
+    d = sites.centres[bi] - ca
+    s_disc = np.arctan2(d[:, 1], d[:, 0])
+    if len(sites.offsets):
+        wi = np.where(b < nd, 0, b - nd)
+        nrm = sites.normals[wi]
+        gap_side = np.einsum("ij,ij->i", ca, nrm) - sites.offsets[wi] - ra
+        s_side = np.arctan2(-nrm[:, 1], -nrm[:, 0])
+        gap = np.where(b < nd, gap_disc, gap_side)
+        sc = np.where(b < nd, s_disc, s_side)
+    else:
+        gap, sc = gap_disc, s_disc
+    hit = disc_a & (gap <= CONTACT_RTOL * sites.scale)
+    # into [alpha, beta]: the range is a counterclockwise arc from alpha
+    sc = rng[:, 0] + np.mod(sc - rng[:, 0], 2 * np.pi)
+    inside = sc < rng[:, 1]
+    if np.any(hit & ~inside):
+        raise MeshError("a contact point at the end of a channel (three sites meeting at a point)")
+    out[hit] = sc[hit]
+    return out
 
 
 def _end_corners(part, e, t):
@@ -118,6 +236,120 @@ def _end_corners(part, e, t):
     first_a = ts[np.arange(len(t)), k] == part.channel_sites[e, 0]
     k1 = (k + 1) % 3
     return 3 * t + np.where(first_a, k, k1), 3 * t + np.where(first_a, k1, k)
+
+
+# the parameter square (lam, s fraction) of a channel cell, corners in quad order, and its two splits
+UNIT_SQUARE = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+SPLITS = (((0, 1, 2), (0, 2, 3)), ((0, 1, 3), (1, 2, 3)))
+MAX_SPLIT_ROUNDS = 10
+
+
+def _tri_split(part, pc, ps0, ps1, n_sub, K, order, starts_at_contact, ends_at_contact, size=None):
+    """Diagonal (0: corners 0-2, 1: corners 1-3) of every layer cell, and the final n_sub.
+
+    Each round checks only the pieces refined in the round before; a last pass gives all cells."""
+    from gdmesh.mesh.quality import triangles_certainly_valid
+
+    ref, _ = reference_nodes("tri", order)
+    bary = _tri_bary(ref)
+    t9 = np.linspace(0.0, 1.0, 9)
+    n_sub = n_sub.copy()
+
+    def check(pieces):
+        """Per layer cell of ``pieces``: the chosen diagonal or -1, and the cell's piece."""
+        ns = n_sub[pieces]
+        m = int(ns.sum())
+        e_pos = np.repeat(pieces, ns)
+        i_of = np.arange(m) - np.repeat(np.cumsum(ns) - ns, ns)
+        nn = n_sub[e_pos]
+        s0, s1 = ps0[e_pos], ps1[e_pos]
+        s_lo = s0 + i_of / nn * (s1 - s0)
+        s_hi = np.where(i_of + 1 == nn, s1, s0 + (i_of + 1) / nn * (s1 - s0))
+        sc = np.repeat(np.arange(m), K)
+        jl = np.tile(np.arange(K), m)
+        ch = pc[e_pos][sc, None]
+        cusp = ((starts_at_contact[e_pos] & (i_of == 0)) | (ends_at_contact[e_pos] & (i_of + 1 == nn)))[sc]
+        ok = np.zeros((2, m * K), bool)
+        for d in (0, 1):
+            good = np.ones(m * K, bool)
+            for corners in SPLITS[d]:
+                ab = bary @ UNIT_SQUARE[list(corners)]  # (k, 2) parameter points of the triangle's nodes
+                s = s_lo[sc, None] + ab[None, :, 1] * (s_hi - s_lo)[sc, None]
+                good &= triangles_certainly_valid(channel_map(part, ch, s, (jl[:, None] + ab[None, :, 0]) / K), order)
+            ok[d] = good
+        # prefer the shorter diagonal (a curve: sampled length); with --size it must fit in H
+        length = np.empty((2, m * K))
+        for d, (lam, frac) in enumerate(((t9, t9), (1.0 - t9, t9))):
+            s = s_lo[sc, None] + frac[None] * (s_hi - s_lo)[sc, None]
+            xy = channel_map(part, ch, s, (jl[:, None] + lam[None]) / K)
+            length[d] = np.linalg.norm(np.diff(xy, axis=1), axis=2).sum(axis=1)
+        if size is not None:
+            ok &= length <= size
+        ok[:, cusp] = True  # cusp cells are triangles already
+        d = np.where(ok[0] & (~ok[1] | (length[0] <= length[1])), 0, np.where(ok[1], 1, -1))
+        return d, e_pos[sc]
+
+    pending = np.arange(len(pc))
+    for _ in range(MAX_SPLIT_ROUNDS):
+        d, owner = check(pending)
+        bad = np.unique(owner[d < 0])
+        if not len(bad):
+            break
+        n_sub[bad] *= 2
+        pending = bad
+    else:
+        raise MeshError("--cells tri: some channel cells admit no valid split into triangles")
+    if len(pending) < len(pc):  # the settled pieces were checked at their final counts: one pass for all
+        d, _ = check(np.arange(len(pc)))
+    if np.any(d < 0):
+        raise MeshError("--cells tri: some channel cells admit no valid split into triangles")
+    return d, n_sub
+
+
+def _lattice(corners, sides, K, next_id):
+    """Regular refinement of triangles into K^2: (verts (m K^2, 3), bary (m K^2, 3, 3) of the
+    sub-triangle corners in the parent, parent (m K^2,), next_id).
+
+    ``corners`` (m, 3) ids; ``sides`` (m, 3, K - 1) ids of the inner points of side k from
+    corner k to corner k + 1; the (K - 1)(K - 2) / 2 inner points get new ids."""
+    m = len(corners)
+    pts = [(i, j, K - i - j) for i in range(K + 1) for j in range(K + 1 - i)]  # (i0, i1, i2)
+    index = {p: n for n, p in enumerate(pts)}
+    ids = np.empty((m, len(pts)), np.int64)
+    n_in = 0
+    for n, (i0, i1, i2) in enumerate(pts):
+        lat = (i0, i1, i2)
+        if K in lat:
+            ids[:, n] = corners[:, lat.index(K)]
+            continue
+        zero = [k for k in range(3) if lat[k] == 0]
+        if zero:  # on side k (corner k -> k + 1) opposite the corner k + 2 with i = 0
+            k = (zero[0] + 1) % 3
+            ids[:, n] = sides[:, k, lat[(k + 1) % 3] - 1]
+        else:
+            ids[:, n] = next_id + np.arange(m) * max((K - 1) * (K - 2) // 2, 1) + n_in
+            n_in += 1
+    next_id += m * ((K - 1) * (K - 2) // 2)
+    tris = []
+    for (i0, i1, i2) in pts:
+        if i0 >= 1:  # "up": towards corner 0
+            tris.append(((i0, i1, i2), (i0 - 1, i1 + 1, i2), (i0 - 1, i1, i2 + 1)))
+        if i0 >= 1 and i1 >= 1 and i2 < K:
+            tris.append(((i0, i1, i2), (i0 - 1, i1, i2 + 1), (i0, i1 - 1, i2 + 1)))
+    ok = []
+    for t in tris:
+        if all(min(p) >= 0 and sum(p) == K for p in t):
+            b = np.array(t, float) / K
+            u, v = b[1] - b[0], b[2] - b[0]
+            if u[1] * v[2] - u[2] * v[1] < 0:  # orientation in (l1, l2)
+                t = (t[0], t[2], t[1])
+            ok.append(t)
+    ok = sorted(set(ok))
+    sub = np.array([[index[p] for p in t] for t in ok])  # (K^2, 3)
+    bary = np.array([[np.array(p, float) / K for p in t] for t in ok])  # (K^2, 3, 3)
+    verts = ids[:, sub].reshape(-1, 3)
+    parent = np.repeat(np.arange(m), len(ok))
+    return verts, np.tile(bary, (m, 1, 1)), parent, next_id
 
 
 def _tri_bary(ref):
@@ -133,16 +365,22 @@ def default_max_angle(order: int) -> float:
     return 22.5 if order == 3 else 30.0
 
 
-def build_mesh(part, order: int = 2, max_angle: float | None = None, cells: str = "mixed",
-               material_ids=None, material_names=("inclusion",)) -> Mesh:
-    """The minimal conforming mesh of a box-mode partition (see module doc); max_angle in radians."""
+def build_mesh(part, order: int = 2, max_angle: float | None = None, layers: int = 1, cells: str = "mixed",
+               size: float | None = None, material_ids=None, material_names=("inclusion",)) -> Mesh:
+    """The conforming mesh of a box-mode partition (see module doc); max_angle in radians,
+    ``layers`` cells across every channel (1: the minimal mesh), ``size`` the longest cell edge."""
+    if size is not None and not (np.isfinite(size) and size > 0):
+        raise InputError("--size must be a positive number")
+    if cells not in ("mixed", "tri"):
+        raise ValueError("cells must be 'mixed' or 'tri'")
+    if int(layers) != layers or layers < 1:
+        raise InputError("--layers must be a whole number >= 1")
+    layers = int(layers)
     if max_angle is None:
         max_angle = np.radians(default_max_angle(order))
     sites = part.sites
     if sites.box is None:
         raise InputError("gdmesh mesh needs a box domain (give --box or a '# box:' line)")
-    if cells not in ("mixed", "tri"):
-        raise ValueError("cells must be 'mixed' or 'tri'")
     if not (0 < max_angle < np.pi / 2):
         raise InputError("--max-angle must be in (0, 90) degrees")
     nd, T, E = sites.n_discs, part.n_triangles, part.n_channels
@@ -169,75 +407,149 @@ def build_mesh(part, order: int = 2, max_angle: float | None = None, cells: str 
     g = coo_matrix((np.ones(2 * len(ze)), (np.r_[a0, b0], np.r_[a1, b1])), shape=(nv0, nv0))
     n_lab, label = connected_components(g, directed=False)
     next_id = n_lab
-    vert_xy = {}  # filled below by the cell maps; corners come from the touching points
     groups = []
 
-    # --- touching discs: a channel whose width vanishes inside its range
-    if len(live):
-        n_sub = _subdivisions(part, live, max_angle)
-    else:
-        n_sub = np.zeros(0, np.int64)
-    if len(live):
-        t = np.linspace(0.0, 1.0, 33)
-        s = rng[live, :1] + t * (rng[live, 1:] - rng[live, :1])
-        pa, pb = channel_points(sites, cs[live, 0, None], cs[live, 1, None], s)
-        width = np.linalg.norm(pb - pa, axis=-1).min(axis=1)
-        if np.any(width <= 1e-9 * sites.scale):
-            raise MeshError("touching inclusions (a channel of zero width): not supported by gdmesh mesh yet")
-
-    # --- channel quads
+    # --- pieces of channels: a channel whose width vanishes at a contact point s* (touching
+    # sites) is cut there into two pieces; the cells at s* are triangles with a corner at the contact
     la0, lb0 = _end_corners(part, live, ct[live, 0])
     la1, lb1 = _end_corners(part, live, ct[live, 1])
-    m = int(n_sub.sum())
-    cell_ch = np.repeat(live, n_sub)
-    start = np.repeat(np.cumsum(n_sub) - n_sub, n_sub)
-    i_of = np.arange(m) - start  # subdivision index within its channel
-    nn = np.repeat(n_sub, n_sub)
-    # vertex ids at s_i (lam 0 -> A, lam 1 -> B), i = 0..n; inner ones new
-    inner = np.maximum(n_sub - 1, 0)
-    inner_start = next_id + 2 * (np.cumsum(inner) - inner)
-    next_id += 2 * int(inner.sum())
-    rep_inner = np.repeat(inner_start, n_sub)
+    s_star = _contacts(part, live)
+    touch = np.flatnonzero(np.isfinite(s_star))
+    p_live = np.r_[np.arange(len(live)), touch]  # the piece's channel, as an index into live
+    p_touch = np.r_[np.full(len(live), -1), np.arange(len(touch))]
+    ps0 = np.r_[rng[live, 0], s_star[touch]]
+    ps1 = np.r_[np.where(np.isfinite(s_star), s_star, rng[live, 1]), rng[live[touch], 1]]
+    start_c = np.r_[np.zeros(len(live), bool), np.ones(len(touch), bool)]  # starts at a contact
+    end_c = np.r_[np.isfinite(s_star), np.zeros(len(touch), bool)]  # ends at one
+    contact_of = np.r_[np.where(np.isfinite(s_star), np.cumsum(np.isfinite(s_star)) - 1, -1), p_touch[len(live):]]
+    by = np.lexsort((ps0, live[p_live]))  # pieces by channel, then along s
+    p_live, ps0, ps1, start_c, end_c, contact_of = (x[by] for x in (p_live, ps0, ps1, start_c, end_c, contact_of))
+    pc = live[p_live]
+    h_arc = h_lam = None
+    if size is not None:  # diagonals of split cells stay within H: sides within H / sqrt 2
+        h_arc = size / np.sqrt(2.0)
+        h_lam = size if cells == "mixed" else size / np.sqrt(2.0)
+    n_sub = _subdivisions(part, pc, ps0, ps1, max_angle, h_arc) if len(pc) else np.zeros(0, np.int64)
 
-    def sub_vertex(i, side, e_pos):
-        """Corner id at subdivision point i of the cells' channel (side 0 a, 1 b)."""
-        first = label[np.where(side == 0, la0, lb0)[e_pos]]
-        last = label[np.where(side == 0, la1, lb1)[e_pos]]
-        mid = rep_inner + 2 * (i - 1) + side
-        return np.where(i == 0, first, np.where(i == nn, last, mid))
+    # --- layers: K across every channel (--size: enough that no segment across a channel, at
+    # the subdivision points, and no side of a box-corner triangle exceeds H)
+    K = layers
+    if size is not None:
+        K = max(K, _layers_for(part, pc, ps0, ps1, n_sub, np.flatnonzero(corner_end), box_corners, h_lam))
 
-    e_pos = np.repeat(np.arange(len(live)), n_sub)
-    A0, A1 = sub_vertex(i_of, 0, e_pos), sub_vertex(i_of + 1, 0, e_pos)
-    B0, B1 = sub_vertex(i_of, 1, e_pos), sub_vertex(i_of + 1, 1, e_pos)
-    s_lo = rng[cell_ch, 0] + i_of / nn * (rng[cell_ch, 1] - rng[cell_ch, 0])
-    s_hi = rng[cell_ch, 0] + (i_of + 1) / nn * (rng[cell_ch, 1] - rng[cell_ch, 0])
-    s_hi = np.where(i_of + 1 == nn, rng[cell_ch, 1], s_hi)
+    # --- the channel ends: K - 1 inner points on each end segment (lam = j / K), shared with the
+    # triangle side there; a zero-length channel's two ends are one segment
+    endline = next_id + np.arange(E * 2 * (K - 1), dtype=np.int64).reshape(E, 2, K - 1)
+    next_id += E * 2 * (K - 1)
+    endline[ze, 1] = endline[ze, 0]
 
-    def place_quad_param(cells, a, b):
-        """J at parameter-square points a (lam) and b (fraction of the cell's s range), (m, k)."""
-        s = s_lo[cells, None] + b * (s_hi - s_lo)[cells, None]
-        return channel_map(part, cell_ch[cells, None], s, a)
+    def end_column(e, end, a_id, b_id):
+        """(len(e), K + 1) corner ids along the end segment of channels e, from site a to site b."""
+        return np.concatenate([a_id[:, None], endline[e, end], b_id[:, None]], axis=1)
 
-    quad_verts = np.stack([A0, B0, B1, A1], axis=1)
-    if cells == "mixed":
-        groups.append(_Group("quad", quad_verts, lambda c, ref: place_quad_param(
-            c, (ref[None, :, 0] + 1) / 2, (ref[None, :, 1] + 1) / 2), PART_CHANNEL, np.full(m, -1)))
+    contact_id = next_id + np.arange(len(touch))
+    next_id += len(touch)
+    col0 = end_column(live, 0, label[la0], label[lb0])[p_live]
+    col1 = end_column(live, 1, label[la1], label[lb1])[p_live]
+    cid = np.where(contact_of >= 0, np.r_[contact_id, -1][contact_of], -1)
+    ccol = np.repeat(cid[:, None], K + 1, axis=1)
+    pcol0 = np.where(start_c[:, None], ccol, col0)
+    pcol1 = np.where(end_c[:, None], ccol, col1)
+
+    # --- triangles only: every channel quad is cut along a diagonal; where neither diagonal
+    # gives two certainly valid triangles (Bernstein coefficients of det J), its piece is cut
+    # finer along s, until all are
+    diag = None
+    if cells == "tri":
+        diag, n_sub = _tri_split(part, pc, ps0, ps1, n_sub, K, order, start_c, end_c, size)
+
+    # --- channel cells: n_sub equal parts of s per piece, K equal parts of lam
+    n_p = len(pc)
+    col_start = np.cumsum(n_sub + 1) - (n_sub + 1)  # first column of each piece
+    cols = np.empty((int((n_sub + 1).sum()), K + 1), np.int64)
+    cols[col_start] = pcol0
+    cols[col_start + n_sub] = pcol1
+    inner_cols = np.setdiff1d(np.arange(len(cols)), np.r_[col_start, col_start + n_sub])
+    cols[inner_cols] = next_id + np.arange(len(inner_cols) * (K + 1)).reshape(len(inner_cols), K + 1)
+    next_id += len(inner_cols) * (K + 1)
+    m = int(n_sub.sum())  # cells along s
+    e_pos = np.repeat(np.arange(n_p), n_sub)
+    i_of = np.arange(m) - np.repeat(np.cumsum(n_sub) - n_sub, n_sub)
+    nn = n_sub[e_pos]
+    cell_ch = pc[e_pos]
+    c_lo = col_start[e_pos] + i_of  # column at s_i
+    s0, s1 = ps0[e_pos], ps1[e_pos]
+    s_lo = s0 + i_of / nn * (s1 - s0)
+    s_hi = np.where(i_of + 1 == nn, s1, s0 + (i_of + 1) / nn * (s1 - s0))
+    # layer cells: (s-cell, j)
+    sc = np.repeat(np.arange(m), K)
+    jl = np.tile(np.arange(K), m)
+    v00, v01 = cols[c_lo[sc], jl], cols[c_lo[sc], jl + 1]
+    v10, v11 = cols[c_lo[sc] + 1, jl], cols[c_lo[sc] + 1, jl + 1]
+
+    def place_param(cells, lam, frac):
+        """J at layer fraction ``lam`` and s fraction ``frac`` of layer cells ``cells``, (m, k)."""
+        c = sc[cells, None]
+        s = s_lo[c] + frac * (s_hi - s_lo)[c]
+        return channel_map(part, cell_ch[c], s, (jl[cells, None] + lam) / K)
+
+    cusp_hi = v10 == v11  # the cell ends at a contact point C: triangle (v00, v01, C)
+    cusp_lo = v00 == v01  # it starts at one: triangle (C, v11, v10)
+    if np.any(cusp_hi & cusp_lo):
+        raise MeshError("a channel piece between two contact points")
+    quad = np.flatnonzero(~cusp_hi & ~cusp_lo)
+    qverts = np.stack([v00, v01, v11, v10], axis=1)[quad]
+    if diag is None:
+        groups.append(_Group("quad", qverts, lambda c, ref: place_param(
+            quad[c], (ref[None, :, 0] + 1) / 2, (ref[None, :, 1] + 1) / 2), PART_CHANNEL, np.full(len(quad), -1)))
     else:
-        unit = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
-        for tri in ((0, 1, 2), (0, 2, 3)):
-            p = unit[list(tri)]
+        dq = diag[quad]
+        for d in (0, 1):
+            for corners in SPLITS[d]:
+                sel = np.flatnonzero(dq == d)
+                uv = UNIT_SQUARE[list(corners)]
 
-            def place(c, ref, p=p):
-                ab = _tri_bary(ref) @ p
-                return place_quad_param(c, ab[None, :, 0], ab[None, :, 1])
-            groups.append(_Group("tri", quad_verts[:, list(tri)], place, PART_CHANNEL, np.full(m, -1)))
+                def place_split(c, ref, sel=sel, uv=uv):
+                    ab = _tri_bary(ref) @ uv
+                    return place_param(quad[sel[c]], ab[None, :, 0], ab[None, :, 1])
+                groups.append(_Group("tri", qverts[sel][:, list(corners)], place_split, PART_CHANNEL,
+                                     np.full(len(sel), -1)))
+    hi_c, lo_c = np.flatnonzero(cusp_hi), np.flatnonzero(cusp_lo)
+    if len(hi_c):
+        def place_hi(c, ref):
+            l = _tri_bary(ref)
+            w = l[:, 0] + l[:, 1]
+            lam = np.divide(l[:, 1], w, out=np.zeros_like(w), where=w > 0)
+            return place_param(hi_c[c], lam[None], l[None, :, 2])
+        groups.append(_Group("tri", np.stack([v00, v01, v10], axis=1)[hi_c], place_hi, PART_CHANNEL,
+                             np.full(len(hi_c), -1)))
+    if len(lo_c):
+        def place_lo(c, ref):
+            l = _tri_bary(ref)
+            w = l[:, 1] + l[:, 2]
+            lam = np.divide(l[:, 1], w, out=np.zeros_like(w), where=w > 0)
+            return place_param(lo_c[c], lam[None], 1.0 - l[None, :, 0])
+        groups.append(_Group("tri", np.stack([v00, v11, v10], axis=1)[lo_c], place_lo, PART_CHANNEL,
+                             np.full(len(lo_c), -1)))
 
-    # --- triangles of the partition
-    tri_verts = label[np.arange(3 * T).reshape(T, 3)]
-    groups.append(_Group("tri", tri_verts, lambda c, ref: triangle_map(part, c[:, None], _tri_bary(ref)[None]),
-                         PART_TRIANGLE, np.full(T, -1)))
+    # --- triangles of the partition: K^2 sub-triangles each, sides from their channels' ends
+    tri_corners = label[np.arange(3 * T).reshape(T, 3)]
+    tri_sides = np.empty((T, 3, K - 1), np.int64)
+    ts = part.triangle_sites
+    for k in range(3):
+        e = part.triangle_channels[:, k]
+        if np.any(e < 0):
+            raise MeshError("a triangle side without its channel (inconsistent partition)")
+        end = np.where(ct[e, 0] == np.arange(T), 0, 1)
+        fwd = ts[:, k] == cs[e, 0]  # corner k is on site a: lam runs from corner k to k + 1
+        line = endline[e, end]
+        tri_sides[:, k] = np.where(fwd[:, None], line, line[:, ::-1])
+    sub_verts, sub_bary, parent, next_id = _lattice(tri_corners, tri_sides, K, next_id)
+    groups.append(_Group("tri", sub_verts, lambda c, ref: triangle_map(
+        part, parent[c, None], np.einsum("kj,mjl->mkl", _tri_bary(ref), sub_bary[c])), PART_TRIANGLE,
+        np.full(len(sub_verts), -1)))
 
-    # --- box corners: the wall-wall channel there is one straight triangle
+    # --- box corners: the wall-wall channel there is one straight triangle (C, A, B), K^2 cells
     ce = np.flatnonzero(corner_end)
     if len(ce):
         end = np.where(ct[ce, 0] >= 0, 0, 1)
@@ -246,19 +558,29 @@ def build_mesh(part, order: int = 2, max_angle: float | None = None, cells: str 
         which = np.argmin(np.linalg.norm(cpt[:, None, :] - box_corners[None], axis=2), axis=1)
         P = np.stack([box_corners[which], part.triangle_points.reshape(-1, 2)[ia],
                       part.triangle_points.reshape(-1, 2)[ib]], axis=1)
-        orient = np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
-        swap = orient < 0
+        u, v = P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]
+        swap = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0] < 0
         P[swap] = P[swap][:, [0, 2, 1]]
         cv = np.stack([label[3 * T + which], label[ia], label[ib]], axis=1)
         cv[swap] = cv[swap][:, [0, 2, 1]]
-        groups.append(_Group("tri", cv, lambda c, ref, P=P: np.einsum("kj,mjd->mkd", _tri_bary(ref), P[c]),
-                             PART_CHANNEL, np.full(len(ce), -1)))
+        sides = np.empty((len(ce), 3, K - 1), np.int64)
+        sides[:, 0] = next_id + np.arange(len(ce) * (K - 1)).reshape(len(ce), K - 1)
+        next_id += len(ce) * (K - 1)
+        sides[:, 2] = next_id + np.arange(len(ce) * (K - 1)).reshape(len(ce), K - 1)
+        next_id += len(ce) * (K - 1)
+        line = endline[ce, end]
+        sides[:, 1] = np.where(swap[:, None], line[:, ::-1], line)  # corner 1 is A unless swapped
+        cverts, cbary, cparent, next_id = _lattice(cv, sides, K, next_id)
+        Pc = P[cparent]
+        groups.append(_Group("tri", cverts, lambda c, ref: np.einsum(
+            "kj,mjl,mld->mkd", _tri_bary(ref), cbary[c], Pc[c]), PART_CHANNEL, np.full(len(cverts), -1)))
 
     # --- disc interiors: one fan cell per arc; arcs of site a (lam 0) and of disc b (lam 1)
     centre_id = next_id + np.arange(nd)
     next_id += nd
-    a_cells = np.arange(m)  # every quad's a is a disc unless the channel is wall-wall
-    a_cells = a_cells[cs[cell_ch, 0] < nd]
+    A0, A1 = cols[c_lo, 0], cols[c_lo + 1, 0]
+    B0, B1 = cols[c_lo, K], cols[c_lo + 1, K]
+    a_cells = np.arange(m)[cs[cell_ch, 0] < nd]
     b_cells = np.arange(m)[cs[cell_ch, 1] < nd]
     f_disc = np.r_[cs[cell_ch[a_cells], 0], cs[cell_ch[b_cells], 1]]
     f_ch = np.r_[cell_ch[a_cells], cell_ch[b_cells]]
@@ -268,20 +590,70 @@ def build_mesh(part, order: int = 2, max_angle: float | None = None, cells: str 
     f_verts = np.stack([centre_id[f_disc], np.r_[A0[a_cells], B1[b_cells]], np.r_[A1[a_cells], B0[b_cells]]], 1)
     f_centre = sites.centres[f_disc]
 
-    def place_fan(c, ref):
+    # rings (--size): R equal steps of the radius per disc; ring vertex (v, j) at radius j / R
+    # on the spoke of boundary vertex v; the innermost cell is a small fan triangle, each ring
+    # cell (a curved quad in the polar parameters) is cut into two triangles
+    R_disc = np.ones(nd, np.int64) if size is None else np.maximum(
+        1, np.ceil(sites.radii / h_arc * (1 + 1e-9))).astype(np.int64)
+    R = R_disc[f_disc]
+    # keyed by (disc, boundary vertex): a contact point is a boundary vertex of two discs
+    span = np.int64(next_id + 1)
+    bkeys, first = np.unique(np.repeat(f_disc, 2) * span + f_verts[:, 1:].reshape(-1), return_index=True)
+    b_R = R_disc[np.repeat(f_disc, 2)[first]]
+    b_off = next_id + np.cumsum(b_R - 1) - (b_R - 1)
+    next_id += int((b_R - 1).sum())
+
+    def ring_vertex(v, j, rr, cen, disc):
+        """Id of the ring vertex of boundary vertex v of ``disc`` at level j of rr (0 the centre, rr v)."""
+        k = np.searchsorted(bkeys, disc * span + v)
+        return np.where(j == 0, cen, np.where(j == rr, v, b_off[np.minimum(k, len(bkeys) - 1)] + j - 1))
+
+    f_rep = np.repeat(np.arange(len(f_disc)), R)
+    lev = np.arange(int(R.sum())) - np.repeat(np.cumsum(R) - R, R)  # ring level 0..R-1 (0 inner)
+    Rr, cen_r = R[f_rep], f_verts[f_rep, 0]
+    P, Q = f_verts[f_rep, 1], f_verts[f_rep, 2]
+
+    def polar(c, rho, t):
+        """The fan map in polar parameters: c + rho (A(t) - c), A the arc of fan cell c."""
+        s = f_sp[c, None] + t * (f_sq - f_sp)[c, None]
+        arc = channel_map(part, f_ch[c, None], s, f_lam[c, None])
+        cen = f_centre[c, None, :]
+        return cen + rho[..., None] * (arc - cen)
+
+    inner = np.flatnonzero(lev == 0)
+    rho1 = 1.0 / R[f_rep[inner]]
+
+    def place_inner(c, ref):
         l = _tri_bary(ref)  # (k, 3)
         w = l[:, 1] + l[:, 2]
         frac = np.divide(l[:, 2], w, out=np.zeros_like(w), where=w > 0)
-        s = f_sp[c, None] + frac[None] * (f_sq - f_sp)[c, None]
-        arc = channel_map(part, f_ch[c, None], s, f_lam[c, None])
-        cen = f_centre[c, None, :]
-        return cen + (1.0 - l[None, :, 0, None]) * (arc - cen)
-    groups.append(_Group("tri", f_verts, place_fan, PART_INCLUSION, f_disc))
+        return polar(f_rep[inner[c]], (1.0 - l[None, :, 0]) * rho1[c, None], frac[None])
+    one = np.ones(len(inner), np.int64)
+    dsc = f_disc[f_rep]
+    groups.append(_Group("tri", np.stack([cen_r[inner], ring_vertex(P[inner], one, Rr[inner], cen_r[inner], dsc[inner]),
+                                          ring_vertex(Q[inner], one, Rr[inner], cen_r[inner], dsc[inner])], 1),
+                         place_inner, PART_INCLUSION, f_disc[f_rep[inner]]))
+    ring = np.flatnonzero(lev > 0)
+    if len(ring):
+        j, rr, cn, dr = lev[ring], Rr[ring], cen_r[ring], dsc[ring]
+        Pj, Pk = ring_vertex(P[ring], j, rr, cn, dr), ring_vertex(P[ring], j + 1, rr, cn, dr)
+        Qj, Qk = ring_vertex(Q[ring], j, rr, cn, dr), ring_vertex(Q[ring], j + 1, rr, cn, dr)
+        # parameter corners (rho, t): P_j, P_j+1, Q_j+1 and P_j, Q_j+1, Q_j
+        for verts, corners in (((Pj, Pk, Qk), ((0, 0), (1, 0), (1, 1))), ((Pj, Qk, Qj), ((0, 0), (1, 1), (0, 1)))):
+            uv = np.array(corners, float)
+
+            def place_ring(c, ref, uv=uv):
+                ab = _tri_bary(ref) @ uv  # (k, 2): ring fraction, arc fraction
+                cell = ring[c]
+                rho = (lev[cell, None] + ab[None, :, 0]) / Rr[cell, None]
+                return polar(f_rep[cell], rho, np.broadcast_to(ab[None, :, 1], rho.shape))
+            groups.append(_Group("tri", np.stack(verts, 1), place_ring, PART_INCLUSION, f_disc[f_rep[ring]]))
 
     n_vert = next_id
     return _number(part, groups, n_vert, order, material_ids, material_names, box_corners,
                    dict(channels_meshed=int(len(live)), zero_length_channels=int(len(ze)),
-                        corner_channels=int(len(ce)), subdivisions=int(m)))
+                        corner_channels=int(len(ce)), subdivisions=int(m), contacts=int(len(touch)),
+                        layers=K, rings=int(R_disc.max()) if nd else 0))
 
 
 # ---------------------------------------------------------------- global numbering
@@ -291,6 +663,14 @@ _EDGES = {"tri": ((0, 1), (1, 2), (2, 0)), "quad": ((0, 1), (1, 2), (2, 3), (3, 
 
 def _number(part, groups, n_vert, order, material_ids, material_names, box_corners, stats):
     p = order
+    # corner ids that no cell uses (the far end of a zero-length channel, a corner channel's
+    # corner end) are dropped: contiguous numbering
+    used = np.unique(np.concatenate([g.verts.reshape(-1) for g in groups]))
+    remap = np.full(n_vert, -1, np.int64)
+    remap[used] = np.arange(len(used))
+    for g in groups:
+        g.verts = remap[g.verts]
+    n_vert = len(used)
     # every (group, cell, edge): corner pair
     pairs = []
     for grp in groups:

@@ -62,6 +62,18 @@ def cell_areas(nodes: np.ndarray, kind: str, conn: np.ndarray) -> np.ndarray:
     return area
 
 
+def edge_lengths(nodes: np.ndarray, kind: str, conn: np.ndarray) -> np.ndarray:
+    """(m, edges) curve length of every edge of every cell (Gauss-Legendre on its Lagrange curve)."""
+    p = order_of(kind, conn.shape[1])
+    g, w = np.polynomial.legendre.leggauss(max(2 * p, 4))
+    _, dN = _lagrange_1d(p, g)
+    out = []
+    for cols in edge_columns(kind, p):
+        dx = np.einsum("qk,mkd->mqd", dN, nodes[conn[:, cols]])
+        out.append(np.linalg.norm(dx, axis=2) @ w)
+    return np.stack(out, axis=1)
+
+
 def _monomials(kind, p, x):
     """Monomials and their derivatives at points x (k, 2)."""
     if kind == "tri":
@@ -109,7 +121,7 @@ def conformity(blocks, nodes, box=None, tol: float = 1e-9) -> dict:
     """Edges of all cells of ``blocks`` [(kind, conn), ...]: every edge in one or two cells,
     a shared edge with identical nodes (in opposite directions), open edges on the box
     (x0, y0, x1, y1) if given. Returns counts and a list of problems (empty when conforming)."""
-    keys, seqs = [], []
+    seqs = []
     for kind, conn in blocks:
         p = order_of(kind, conn.shape[1])
         for cols in edge_columns(kind, p):
@@ -147,3 +159,58 @@ def conformity(blocks, nodes, box=None, tol: float = 1e-9) -> dict:
         problems.append(f"{len(nodes) - len(used)} node(s) in no cell")
     return {"edges": int(len(pair_u)), "interior": int(np.sum(pair_cnt == 2)), "open": int(len(open_pairs)),
             "problems": problems}
+
+
+def mesh_report(mesh, part=None) -> dict:
+    """Counts, areas and the sampled Jacobian of a built Mesh (for -v and the tests)."""
+    from gdmesh.mesh.build import PART_INCLUSION
+
+    cells, area, inclusion, ratio, bad = {}, 0.0, 0.0, np.inf, 0
+    names = {"tri": "triangles", "quad": "quadrilaterals"}
+    for b in mesh.blocks:
+        cells[names[b.kind]] = cells.get(names[b.kind], 0) + len(b.conn)
+        a = cell_areas(mesh.nodes, b.kind, b.conn)
+        area += float(a.sum())
+        inclusion += float(a[b.part == PART_INCLUSION].sum())
+        lo, hi = jacobian_range(mesh.nodes, b.kind, b.conn)
+        bad += int(np.sum(lo <= 0))
+        if len(lo):
+            ratio = min(ratio, float((lo / hi).min()))
+    out = {"nodes": int(len(mesh.nodes)), "cells": cells, "area": area, "inclusion_area": inclusion,
+           "jacobian_ratio_min": ratio, "not_positive": bad}
+    if part is not None:
+        box = part.sites.box
+        exact = float(np.pi * np.sum(part.sites.radii ** 2))
+        out.update(box_area=box.area, area_error=abs(area - box.area) / box.area, inclusion_exact=exact,
+                   inclusion_error=abs(inclusion - exact) / exact if exact else 0.0)
+    return out
+
+
+def _bernstein_tri(d: int):
+    """Lattice points (n, 2) of degree d on the unit triangle and the inverse of the
+    Bernstein basis matrix there: coefficients = inv @ values."""
+    from math import factorial
+
+    if d == 0:
+        return np.array([[1 / 3, 1 / 3]]), np.ones((1, 1))
+    idx = [(i, j) for j in range(d + 1) for i in range(d + 1 - j)]
+    pts = np.array([(i / d, j / d) for i, j in idx])
+    l0, l1, l2 = 1 - pts[:, 0] - pts[:, 1], pts[:, 0], pts[:, 1]
+    M = np.empty((len(idx), len(idx)))
+    for c, (i, j) in enumerate(idx):
+        k = d - i - j
+        M[:, c] = factorial(d) / (factorial(i) * factorial(j) * factorial(k)) * l1 ** i * l2 ** j * l0 ** k
+    return pts, np.linalg.inv(M)
+
+
+def triangles_certainly_valid(xy: np.ndarray, order: int, margin: float = 0.0) -> np.ndarray:
+    """(m,) True where det J > 0 on the whole cell is certain: every Bernstein coefficient of
+    det J (a polynomial of degree 2 (order - 1)) exceeds ``margin`` times their largest.
+    ``xy`` (m, n, 2): the nodes of Gmsh-ordered triangles of ``order``."""
+    pts, inv = _bernstein_tri(2 * (order - 1))
+    du, dv = shape_derivatives("tri", order, pts)
+    xu = np.einsum("qk,mkd->mqd", du, xy)
+    xv = np.einsum("qk,mkd->mqd", dv, xy)
+    det = xu[..., 0] * xv[..., 1] - xu[..., 1] * xv[..., 0]
+    coef = det @ inv.T
+    return coef.min(axis=1) > margin * np.abs(coef).max(axis=1)

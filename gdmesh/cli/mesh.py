@@ -1,0 +1,101 @@
+"""gdmesh mesh: the minimal conforming curved mesh of the partition, to Gmsh, VTK or XDMF."""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from pathlib import Path
+
+import click
+import numpy as np
+
+from gdmesh.cli.options import box_option, input_argument, input_format_option, load_inclusions
+from gdmesh.errors import InputError
+from gdmesh.io.mesh_io import FORMATS, write_mesh
+from gdmesh.mesh import build_mesh
+from gdmesh.mesh.build import default_max_angle
+from gdmesh.mesh.quality import mesh_report
+from gdmesh.partition.build import build_partition
+
+log = logging.getLogger("gdmesh")
+
+
+def _angle(ctx, param, value):
+    if value is not None and not (math.isfinite(value) and 0 < value < 90):
+        raise click.BadParameter("expected an angle in (0, 90) degrees")
+    return value
+
+
+@click.command("mesh")
+@input_argument
+@click.option("-o", "--output", metavar="OUT.msh", required=True,
+              help="Output mesh: .msh (Gmsh), .vtu (VTK), .xdmf (+ .h5, order <= 2); "
+                   "'-' writes to stdout with --format.")
+@click.option("--format", "fmt", type=click.Choice(sorted(set(FORMATS.values()))), default=None,
+              help="Output format (default: from the suffix).")
+@click.option("--order", type=click.IntRange(1, 3), default=2, show_default=True,
+              help="Polynomial order: 1 triangle/quad, 2 triangle6/quad9, 3 triangle10/quad16.")
+@click.option("--max-angle", type=float, default=None, callback=_angle, metavar="DEG",
+              help="Largest arc of a cell on an inclusion, in degrees (default 30; 22.5 at order 3).")
+@click.option("--cells", type=click.Choice(["mixed", "tri"]), default="mixed", show_default=True,
+              help="mixed: curved quadrilaterals in channels, triangles elsewhere; tri: triangles only "
+                   "(a single cell type, e.g. for dolfinx's XDMF).")
+@click.option("--size", "size", type=float, default=None, metavar="H",
+              help="Refine until no cell edge is longer than H (more cells along s, layers across "
+                   "channels, rings in the inclusions).")
+@click.option("--layers", type=click.IntRange(1, None), default=1, show_default=True, metavar="K",
+              help="Cells across every channel (and K^2 per triangle); 1 is the minimal mesh.")
+@click.option("--msh-version", type=click.Choice(["4.1", "2.2"]), default="4.1", show_default=True,
+              help="Gmsh file format version.")
+@box_option
+@input_format_option
+def command(input, output, fmt, order, max_angle, cells, size, layers, msh_version, box, input_format):
+    """Mesh the inclusions on their exact partition: by default the minimal
+    mesh (one layer of curved quadrilaterals per channel, cut along it only
+    where an arc would exceed --max-angle; one triangle per partition
+    triangle; a fan of curved triangles in every inclusion), all conforming,
+    every node on the true geometry.
+
+    Needs a box domain. Touching inclusions meet at a mesh vertex (the cells
+    at the cusp are valid except at the contact point itself). Physical groups: 'matrix', one per inclusion material,
+    and the box sides bottom, right, top, left. With -v: cell counts, the
+    smallest sampled Jacobian ratio, and the area errors.
+    """
+    if fmt is None and Path(output).suffix.lower() not in FORMATS:
+        raise click.BadParameter(f"use a suffix in {', '.join(FORMATS)}, or --format", param_hint="-o/--output")
+    if size is not None and not (math.isfinite(size) and size > 0):
+        raise click.BadParameter("expected a length > 0", param_hint="--size")
+    kind = fmt or FORMATS.get(Path(output).suffix.lower())
+    if kind == "xdmf" and order > 2:
+        raise click.BadParameter("XDMF stops at order 2 (use .msh or .vtu for order 3)", param_hint="--order")
+    if kind == "xdmf" and output == "-":
+        raise click.BadParameter("XDMF writes OUT.xdmf and OUT.h5: give a file name", param_hint="-o/--output")
+    if kind == "xdmf" and cells == "mixed":
+        log.info("mesh: XDMF holds one cell type: triangles only (--cells tri)")
+        cells = "tri"
+    inc, _ = load_inclusions(input, box, input_format)
+    if inc.box is None:
+        raise InputError(f"{inc.source}: gdmesh mesh needs a box domain (a '# box:' line, domain.box, or --box)")
+    t0 = time.perf_counter()
+    part = build_partition(inc.centres, inc.radii, inc.box)
+    t1 = time.perf_counter()
+    deg = default_max_angle(order) if max_angle is None else max_angle
+    mesh = build_mesh(part, order=order, max_angle=np.radians(deg), layers=layers, cells=cells, size=size,
+                      material_ids=inc.material_ids, material_names=inc.material_names)
+    t2 = time.perf_counter()
+    write_mesh(mesh, output, fmt, msh_version=msh_version)
+    t3 = time.perf_counter()
+    if log.isEnabledFor(logging.INFO):
+        r = mesh_report(mesh, part)
+        log.info("mesh: order %d, max angle %g deg, %d layer(s): %d nodes, %s", order, deg,
+                 mesh.stats["layers"], r["nodes"],
+                 ", ".join(f"{v} {k}" for k, v in r["cells"].items()))
+        log.info("mesh: smallest sampled Jacobian ratio %.3g (%d cell(s) not positive: only cusp cells, "
+                 "at a contact point, may be)",
+                 r["jacobian_ratio_min"], r["not_positive"])
+        log.info("mesh: total area %.15g, box %.15g, relative error %.2g",
+                 r["area"], r["box_area"], r["area_error"])
+        log.info("mesh: inclusion area %.15g, exact %.15g, relative error %.2g",
+                 r["inclusion_area"], r["inclusion_exact"], r["inclusion_error"])
+        log.info("mesh: partition %.2f s, mesh %.2f s, write %.2f s", t1 - t0, t2 - t1, t3 - t2)
