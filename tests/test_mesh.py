@@ -21,7 +21,9 @@ from gdmesh.inclusions import Box, read_inclusions
 from gdmesh.io.mesh_io import msh_text, write_mesh
 from gdmesh.mesh import build_mesh
 from gdmesh.mesh.build import PART_CHANNEL, PART_INCLUSION, PART_TRIANGLE
-from gdmesh.mesh.quality import cell_areas, conformity, edge_columns, edge_lengths, mesh_report
+from gdmesh.geometry.hull import disc_hull
+from gdmesh.mesh.quality import (cell_areas, conformity, edge_columns, edge_lengths, hull_boundary_distance,
+                                 line_chord_areas, mesh_report)
 from gdmesh.mesh.reference import GMSH_TYPE, LINE_TYPE, line_reference, reference_nodes
 from gdmesh.partition.build import build_partition
 
@@ -526,10 +528,184 @@ def test_cli_mesh_errors_leave_no_file(tmp_path):
     r = run("mesh", str(SAMPLES / "unit_cell.json"), "-o", str(out), "--size", "-1")
     assert r.returncode == 2
     nobox = tmp_path / "nobox.csv"
-    nobox.write_text("x,y,r\n0,0,1\n3,0,1\n0,3,1\n")
+    nobox.write_text("x,y,r\n0,0,1\n")  # one inclusion and no box: no domain to mesh
     r = run("mesh", str(nobox), "-o", str(out))
     assert r.returncode == 2 and "box" in r.stderr
     assert not out.exists()
+
+
+# ---------------------------------------------------------------- hull domains (no box)
+
+HULL_INPUTS = {
+    "fig1_700": None, "fig4_bimodal": None,
+    "three": ([[0.0, 0.0], [3.0, 0.0], [0.0, 3.0]], [1.0, 0.5, 0.8]),
+    "two": ([[0.0, 0.0], [3.0, 0.0]], [1.0, 0.5]),
+    "collinear4": ([[0.0, 0.0], [3.0, 0.0], [6.0, 0.0], [9.0, 0.0]], [1.0, 1.0, 1.0, 1.0]),
+    "collinear4_mixed": ([[0.0, 0.0], [3.0, 0.0], [5.0, 0.0], [9.0, 0.0]], [1.0, 0.7, 1.0, 0.5]),
+}
+_HULL_PARTS = {}
+
+
+def hull_partition_of(name):
+    """(centres, radii, material ids, names, partition) of a hull-mode input (a sample without its box)."""
+    if name not in _HULL_PARTS:
+        spec = HULL_INPUTS[name]
+        if spec is None:
+            inc = read_inclusions(str(SAMPLES / (name + (".csv" if name.startswith("fig1") else ".json"))))
+            c, r, ids, names = inc.centres, inc.radii, inc.material_ids, inc.material_names
+        else:
+            c, r = np.array(spec[0]), np.array(spec[1])
+            ids, names = None, ("inclusion",)
+        _HULL_PARTS[name] = (c, r, ids, names, build_partition(c, r, None))
+    return _HULL_PARTS[name]
+
+
+def _at_tangent_points(nodes, centres, radii):
+    """(n,) bool: the node is an end of a hull arc (where a tangent segment meets its disc)."""
+    pts = disc_hull(centres, radii).points(centres, radii).reshape(-1, 2)
+    scale = float(np.ptp(centres, axis=0).max() + 2 * radii.max())
+    d = np.linalg.norm(nodes[:, None, :] - pts[None], axis=2)
+    assert (d.min(axis=0) <= 1e-12 * scale).all()  # every tangent point is a mesh node
+    return d.min(axis=1) <= 1e-12 * scale
+
+
+def _check_hull_cells(gm, t, tags, conn, ent, at_tangent, nodes):
+    """minSICN > 0 for every cell but those with a corner at a tangent point (the geometry's zero
+    angle between a tangent segment and its disc) and the slivers of the partition along long
+    straight hull sides (corner aspect ratio above 1e4, where gmsh's minSICN gives 0 or NaN);
+    every cell has det J > 0 at every Gauss point. Returns the number of those slivers."""
+    corners = 3 if KIND[t] == "tri" else 4
+    cusp = at_tangent[conn[:, :corners]].any(axis=1)
+    xy = nodes[conn[:, :corners]]
+    e = np.roll(xy, -1, axis=1) - xy
+    area = 0.5 * np.abs((xy[..., 0] * np.roll(xy[..., 1], -1, axis=1)
+                         - xy[..., 1] * np.roll(xy[..., 0], -1, axis=1)).sum(axis=1))
+    longest = np.linalg.norm(e, axis=2).max(axis=1)
+    sliver = longest ** 2 > 1e4 * area
+    q = gm.model.mesh.getElementQualities(tags, "minSICN")
+    assert (q[~cusp & ~sliver] > 0).all(), q[~cusp & ~sliver].min()
+    _, _, o, _, _, _ = gm.model.mesh.getElementProperties(t)
+    pts, w = gm.model.mesh.getIntegrationPoints(t, "Gauss%d" % (2 * o + 2))
+    _, det, _ = gm.model.mesh.getJacobians(t, pts, tag=ent)
+    assert (det.reshape(len(tags), -1) > 0).all()
+    return int((sliver & ~cusp).sum())
+
+
+def _exact_segments(nodes, lines, centres, radii, tol):
+    """(m,) exact area between each boundary line and its chord: r^2 (d - sin d) / 2 on a hull arc
+    (every node on one disc's circle), 0 on a tangent segment."""
+    xy = nodes[lines]
+    out = np.zeros(len(lines))
+    for i, (c, r) in enumerate(zip(centres, radii)):
+        on = (np.abs(np.linalg.norm(xy - c, axis=2) - r) <= tol).all(axis=1)
+        if on.any():
+            u, v = xy[on, 0] - c, xy[on, 1] - c
+            d = np.arctan2(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0], (u * v).sum(axis=1))
+            out[on] = 0.5 * r * r * (d - np.sin(d))
+    return out
+
+
+@pytest.mark.parametrize("order", [1, 2, 3])
+@pytest.mark.parametrize("name", sorted(HULL_INPUTS))
+def test_hull_msh_valid_conforming_and_exact_area(gm, tmp_path, name, order):
+    c, r, ids, names, part = hull_partition_of(name)
+    mesh = build_mesh(part, order=order, material_ids=ids, material_names=names)
+    path = tmp_path / "out.msh"
+    write_mesh(mesh, str(path))
+    nodes, groups = read_back(gm, path)
+    assert len(nodes) == len(mesh.nodes)
+    at_tangent = _at_tangent_points(nodes, c, r)
+    total, incl, blocks, n2, let_off = 0.0, 0.0, [], 0, 0
+    for (dim, gname), els in groups.items():
+        if dim != 2:
+            continue
+        for t, tags, conn, ent in els:
+            let_off += _check_hull_cells(gm, t, tags, conn, ent, at_tangent, nodes)
+            a = gmsh_area(gm, t, tags, ent)
+            assert (a > 0).all()
+            total += a.sum()
+            if gname != "matrix":
+                incl += a.sum()
+            blocks.append((KIND[t], conn))
+            n2 += len(tags)
+    assert n2 == mesh.n_cells
+    assert let_off <= 0.002 * n2  # a few slivers (only on fig1_700's long hull sides)
+    assert sorted(nm for d, nm in groups if d == 1) == ["boundary"]
+    hull_area = disc_hull(c, r).area(c, r)
+    scale = float(np.ptp(c, axis=0).max() + 2 * r.max())
+    exact = np.pi * np.sum(r ** 2)
+    if order in INCLUSION_BOUND:
+        assert abs(incl - exact) <= INCLUSION_BOUND[order] * exact
+        assert abs(total - hull_area) <= INCLUSION_BOUND[order] * hull_area  # the hull arcs are curved too
+    c_ = conformity(blocks, nodes)
+    assert c_["problems"] == [], c_
+    (t, tags, lines, _), = groups[(1, "boundary")]
+    assert t == LINE_TYPE[order]
+    # the line group is exactly the open edges, every node of them on the hull's boundary
+    assert len(tags) == c_["open"]
+    assert np.array_equal(np.unique(np.sort(lines[:, :2], axis=1), axis=0),
+                          _open_pairs(blocks))
+    assert hull_boundary_distance(nodes[lines.reshape(-1)], c, r).max() <= 1e-12 * scale
+    # lines run counterclockwise and close up: the area is exact up to the arcs' polynomial error,
+    # which the exact circular segments put right to rounding
+    arcs = _exact_segments(nodes, lines, c, r, 1e-12 * scale)
+    assert abs(total - line_chord_areas(nodes, lines).sum() + arcs.sum() - hull_area) <= 1e-12 * hull_area
+    assert (arcs > 0).sum() == mesh.stats["hull_arc_cells"]
+    # every hull end segment (straight) and every hull arc cell gives one boundary line
+    assert len(tags) == mesh.stats["hull_ends"] + mesh.stats["hull_arc_cells"]
+
+
+def _open_pairs(blocks):
+    pairs = []
+    for kind, conn in blocks:
+        for k0, k1 in ((0, 1), (1, 2), (2, 0)) if kind == "tri" else ((0, 1), (1, 2), (2, 3), (3, 0)):
+            pairs.append(np.sort(conn[:, [k0, k1]], axis=1))
+    u, cnt = np.unique(np.concatenate(pairs), axis=0, return_counts=True)
+    return u[cnt == 1]
+
+
+@pytest.mark.parametrize("kw", [dict(layers=2), dict(cells="tri"), dict(size=0.4), dict(size=0.3, cells="tri")])
+@pytest.mark.parametrize("name", ["three", "two", "collinear4_mixed", "fig4_bimodal"])
+def test_hull_refined_valid_and_conforming(gm, tmp_path, name, kw):
+    c, r, ids, names, part = hull_partition_of(name)
+    mesh = build_mesh(part, order=2, material_ids=ids, material_names=names, **kw)
+    path = tmp_path / "out.msh"
+    write_mesh(mesh, str(path))
+    nodes, groups = read_back(gm, path)
+    at_tangent = _at_tangent_points(nodes, c, r)
+    blocks = []
+    for (dim, gname), els in groups.items():
+        for t, tags, conn, ent in els if dim == 2 else ():
+            _check_hull_cells(gm, t, tags, conn, ent, at_tangent, nodes)
+            blocks.append((KIND[t], conn))
+    c_ = conformity(blocks, nodes)
+    assert c_["problems"] == []
+    (_, tags, lines, _), = groups[(1, "boundary")]
+    assert len(tags) == c_["open"]
+    scale = float(np.ptp(c, axis=0).max() + 2 * r.max())
+    assert hull_boundary_distance(nodes[lines.reshape(-1)], c, r).max() <= 1e-12 * scale
+    total = sum(cell_areas(nodes, k, q).sum() for k, q in blocks)
+    hull_area = disc_hull(c, r).area(c, r)
+    arcs = _exact_segments(nodes, lines, c, r, 1e-12 * scale)
+    assert abs(total - line_chord_areas(nodes, lines).sum() + arcs.sum() - hull_area) <= 1e-12 * hull_area
+    if "size" in kw:
+        for k, q in blocks:
+            assert edge_lengths(nodes, k, q).max() <= kw["size"] * (1 + 1e-6)
+
+
+def test_hull_mesh_report_and_cli(tmp_path):
+    c, r, ids, names, part = hull_partition_of("three")
+    rep = mesh_report(build_mesh(part, order=2), part)
+    assert rep["domain"] == "hull" and rep["domain_area"] == pytest.approx(disc_hull(c, r).area(c, r), rel=1e-15)
+    assert rep["area_error"] <= INCLUSION_BOUND[2]
+    src = tmp_path / "fig1_nobox.csv"
+    src.write_text("".join(l for l in (SAMPLES / "fig1_700.csv").read_text().splitlines(True)
+                           if not l.startswith("# box:")))
+    out = tmp_path / "h.msh"
+    res = run("-v", "mesh", str(src), "-o", str(out))
+    assert res.returncode == 0, res.stderr
+    assert "hull" in res.stderr
+    assert '"boundary"' in out.read_text()
 
 
 # ---------------------------------------------------------------- VTU and XDMF, read back by VTK

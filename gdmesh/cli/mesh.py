@@ -57,9 +57,10 @@ def command(input, output, fmt, order, max_angle, cells, size, layers, msh_versi
     triangle; a fan of curved triangles in every inclusion), all conforming,
     every node on the true geometry.
 
-    Needs a box domain. Touching inclusions meet at a mesh vertex (the cells
+    Without a box the domain is the convex hull of the inclusions (line group
+    'boundary': its tangent segments and the inclusions' hull arcs). Touching inclusions meet at a mesh vertex (the cells
     at the cusp are valid except at the contact point itself). Physical groups: 'matrix', one per inclusion material,
-    and the box sides bottom, right, top, left. With -v: cell counts, the
+    and the box sides bottom, right, top, left (or 'boundary'). With -v: cell counts, the
     smallest sampled Jacobian ratio, and the area errors.
     """
     if fmt is None and Path(output).suffix.lower() not in FORMATS:
@@ -75,8 +76,9 @@ def command(input, output, fmt, order, max_angle, cells, size, layers, msh_versi
         log.info("mesh: XDMF holds one cell type: triangles only (--cells tri)")
         cells = "tri"
     inc, _ = load_inclusions(input, box, input_format)
-    if inc.box is None:
-        raise InputError(f"{inc.source}: gdmesh mesh needs a box domain (a '# box:' line, domain.box, or --box)")
+    if inc.box is None and len(inc.radii) < 2:
+        raise InputError(f"{inc.source}: without a box (a '# box:' line, domain.box, or --box) the domain is "
+                         "the inclusions' convex hull: give at least two")
     t0 = time.perf_counter()
     part = build_partition(inc.centres, inc.radii, inc.box)
     t1 = time.perf_counter()
@@ -94,8 +96,8 @@ def command(input, output, fmt, order, max_angle, cells, size, layers, msh_versi
         log.info("mesh: smallest sampled Jacobian ratio %.3g (%d cell(s) not positive: only cusp cells, "
                  "at a contact point, may be)",
                  r["jacobian_ratio_min"], r["not_positive"])
-        log.info("mesh: total area %.15g, box %.15g, relative error %.2g",
-                 r["area"], r["box_area"], r["area_error"])
+        log.info("mesh: total area %.15g, %s %.15g, relative error %.2g",
+                 r["area"], r["domain"], r["domain_area"], r["area_error"])
         log.info("mesh: inclusion area %.15g, exact %.15g, relative error %.2g",
                  r["inclusion_area"], r["inclusion_exact"], r["inclusion_error"])
         log.info("mesh: partition %.2f s, mesh %.2f s, write %.2f s", t1 - t0, t2 - t1, t3 - t2)

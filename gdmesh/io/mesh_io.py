@@ -8,7 +8,8 @@ Deterministic (the same mesh gives the same bytes) and atomic (gdmesh.io.atomic)
 Node tags are 1..n in mesh order; 2D cells come first, grouped by physical
 group and cell type, then the box sides as line elements. Every 2D cell is in
 exactly one physical group: ``matrix`` (channels, triangles) or its
-inclusion's material; the sides are the line groups bottom, right, top, left.
+inclusion's material; the sides are the line groups bottom, right, top, left (a hull
+domain: the one line group boundary).
 The integer cell data ``material`` (the physical id), ``part`` (0 inclusion
 interior, 1 channel, 2 triangle) and ``site`` (inclusion index for part 0,
 else -1) are $ElementData sections over all elements (gmsh reads them as

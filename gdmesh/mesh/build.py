@@ -1,4 +1,4 @@
-"""The conforming curved mesh of a box-mode partition (the minimal one by default).
+"""The conforming curved mesh of a partition, box or hull mode (the minimal one by default).
 
 Cells (all placed by the exact element maps, gdmesh.elements.maps):
 - channel (a, b) with a disc: K layers (default 1) of curved quadrilaterals,
@@ -31,6 +31,16 @@ Cells (all placed by the exact element maps, gdmesh.elements.maps):
   the polar fan map c + rho (A(t) - c), a small fan triangle inside and two
   triangles per ring cell. The sqrt 2 keeps the diagonals of the cells cut in
   two within H. K is global (a triangle's three sides must have K parts each).
+Hull mode (no box): a channel end marked -1 is the outer common tangent segment
+J(s_end, lam), a straight boundary side (its two points get corner ids, merged
+where two hull ends meet on a disc that only touches a straight hull side); the
+gaps of a disc's circle between its hull ends (the hull arcs) are fanned like
+channel arcs (arc c + r u(s), cut at max_angle and h). The open edges (K per
+hull end, one per hull-arc fan cell) are the line group "boundary". The channel
+map meets the tangent segment tangentially (det J = 0 all along it), so the
+s-cell at a hull end is HULL_CELL of an equal part (_cut) and its nodes are
+pulled from the end (_hull_warp). Channel quads are checked by sampled det J and
+their pieces cut finer where one is not positive (_quad_refine; hull mode only).
 Zero-length channels (co-circular splits) give no cells: the two triangles
 at their ends share that side directly.
 
@@ -70,6 +80,8 @@ from gdmesh.geometry.sites import SIDE_NAMES
 from gdmesh.mesh.reference import reference_nodes
 
 PART_INCLUSION, PART_CHANNEL, PART_TRIANGLE = 0, 1, 2
+HULL_NAME = "boundary"  # the line group of a hull domain's boundary
+HULL_WARP = 0.5  # see _hull_warp
 SAMPLES = 16  # per channel piece, to find the largest angular rate on disc b
 
 
@@ -91,7 +103,7 @@ class Mesh:
     nodes: np.ndarray  # (n, 2)
     order: int
     blocks: list
-    lines: dict  # side name -> (m, order + 1) node ids, Gmsh line order, counterclockwise around the box
+    lines: dict  # side name (or "boundary", hull mode) -> (m, order + 1) node ids, Gmsh line order, counterclockwise
     physical: dict  # name -> (dim, id), in id order
     stats: dict = field(default_factory=dict)
 
@@ -244,7 +256,44 @@ SPLITS = (((0, 1, 2), (0, 2, 3)), ((0, 1, 3), (1, 2, 3)))
 MAX_SPLIT_ROUNDS = 10
 
 
-def _tri_split(part, pc, ps0, ps1, n_sub, K, order, starts_at_contact, ends_at_contact, size=None):
+def _quad_refine(part, pc, ps0, ps1, n_sub, K, order, start_c, end_c, hl, hh, rounds=6):
+    """n_sub raised (doubling the equal parts) on the pieces where a channel quad's det J, sampled
+    at a 7 x 7 lattice, is not positive (cells at a contact or a hull end are not checked)."""
+    from gdmesh.mesh.quality import jacobian_range
+
+    ref, _ = reference_nodes("quad", order)
+    n_sub = n_sub.copy()
+    pending = np.arange(len(pc))
+    for _ in range(rounds):
+        ns = n_sub[pending]
+        m = int(ns.sum())
+        e_pos = np.repeat(pending, ns)
+        i_of = np.arange(m) - np.repeat(np.cumsum(ns) - ns, ns)
+        nn = n_sub[e_pos]
+        lo, hi = hl[e_pos], hh[e_pos]
+        skip = ((start_c[e_pos] | lo) & (i_of == 0)) | ((end_c[e_pos] | hi) & (i_of + 1 == nn))
+        cell = np.flatnonzero(~skip)
+        if not len(cell):
+            break
+        s0, s1 = ps0[e_pos[cell]], ps1[e_pos[cell]]
+        t_lo = _cut(i_of[cell], nn[cell], lo[cell], hi[cell])
+        t_hi = _cut(i_of[cell] + 1, nn[cell], lo[cell], hi[cell])
+        sc = np.repeat(np.arange(len(cell)), K)
+        jl = np.tile(np.arange(K), len(cell))
+        frac = (ref[None, :, 1] + 1) / 2
+        s = (s0 + t_lo * (s1 - s0))[sc, None] + frac * ((t_hi - t_lo) * (s1 - s0))[sc, None]
+        xy = channel_map(part, pc[e_pos[cell]][sc, None], s, (jl[:, None] + (ref[None, :, 0] + 1) / 2) / K)
+        jmin, _ = jacobian_range(xy.reshape(-1, 2), "quad", np.arange(xy.shape[0] * xy.shape[1]).reshape(xy.shape[:2]))
+        bad = np.unique(e_pos[cell][sc[~(jmin > 0)]])
+        if not len(bad):
+            break
+        n_sub[bad] = 2 * (n_sub[bad] - hl[bad] - hh[bad]) + hl[bad] + hh[bad]
+        pending = bad
+    return n_sub
+
+
+def _tri_split(part, pc, ps0, ps1, n_sub, K, order, starts_at_contact, ends_at_contact, size=None,
+               starts_at_hull=None, ends_at_hull=None):
     """Diagonal (0: corners 0-2, 1: corners 1-3) of every layer cell, and the final n_sub.
 
     Each round checks only the pieces refined in the round before; a last pass gives all cells."""
@@ -263,30 +312,42 @@ def _tri_split(part, pc, ps0, ps1, n_sub, K, order, starts_at_contact, ends_at_c
         i_of = np.arange(m) - np.repeat(np.cumsum(ns) - ns, ns)
         nn = n_sub[e_pos]
         s0, s1 = ps0[e_pos], ps1[e_pos]
-        s_lo = s0 + i_of / nn * (s1 - s0)
-        s_hi = np.where(i_of + 1 == nn, s1, s0 + (i_of + 1) / nn * (s1 - s0))
+        hl = np.zeros(m, bool) if starts_at_hull is None else starts_at_hull[e_pos]
+        hh = np.zeros(m, bool) if ends_at_hull is None else ends_at_hull[e_pos]
+        s_lo = s0 + _cut(i_of, nn, hl, hh) * (s1 - s0)
+        s_hi = np.where(i_of + 1 == nn, s1, s0 + _cut(i_of + 1, nn, hl, hh) * (s1 - s0))
         sc = np.repeat(np.arange(m), K)
         jl = np.tile(np.arange(K), m)
         ch = pc[e_pos][sc, None]
         cusp = ((starts_at_contact[e_pos] & (i_of == 0)) | (ends_at_contact[e_pos] & (i_of + 1 == nn)))[sc]
+        # at a hull end both corners are tangent points (a zero angle): det J = 0 there is allowed
+        free = np.zeros((m * K, 4), bool)
+        if starts_at_hull is not None:
+            free[:, [0, 1]] = (starts_at_hull[e_pos] & (i_of == 0))[sc, None]
+            free[:, [2, 3]] = (ends_at_hull[e_pos] & (i_of + 1 == nn))[sc, None]
         ok = np.zeros((2, m * K), bool)
         for d in (0, 1):
             good = np.ones(m * K, bool)
             for corners in SPLITS[d]:
                 ab = bary @ UNIT_SQUARE[list(corners)]  # (k, 2) parameter points of the triangle's nodes
-                s = s_lo[sc, None] + ab[None, :, 1] * (s_hi - s_lo)[sc, None]
-                good &= triangles_certainly_valid(channel_map(part, ch, s, (jl[:, None] + ab[None, :, 0]) / K), order)
+                s = s_lo[sc, None] + _hull_warp(ab[None, :, 1], free[:, :1], free[:, 2:3]) * (s_hi - s_lo)[sc, None]
+                good &= triangles_certainly_valid(channel_map(part, ch, s, (jl[:, None] + ab[None, :, 0]) / K), order,
+                                                  free=free[:, list(corners)])
             ok[d] = good
         # prefer the shorter diagonal (a curve: sampled length); with --size it must fit in H
         length = np.empty((2, m * K))
         for d, (lam, frac) in enumerate(((t9, t9), (1.0 - t9, t9))):
-            s = s_lo[sc, None] + frac[None] * (s_hi - s_lo)[sc, None]
+            s = s_lo[sc, None] + _hull_warp(frac[None], free[:, :1], free[:, 2:3]) * (s_hi - s_lo)[sc, None]
             xy = channel_map(part, ch, s, (jl[:, None] + lam[None]) / K)
             length[d] = np.linalg.norm(np.diff(xy, axis=1), axis=2).sum(axis=1)
         if size is not None:
             ok &= length <= size
         ok[:, cusp] = True  # cusp cells are triangles already
         d = np.where(ok[0] & (~ok[1] | (length[0] <= length[1])), 0, np.where(ok[1], 1, -1))
+        # a hull-end cell has a zero angle at both tangent points (the geometry's cusp): where no
+        # diagonal is certainly valid up to those corners, the shorter one (refining would not help)
+        hull_cell = free.any(axis=1) & (d < 0)
+        d[hull_cell] = np.where(length[0, hull_cell] <= length[1, hull_cell], 0, 1)
         return d, e_pos[sc]
 
     pending = np.arange(len(pc))
@@ -295,7 +356,8 @@ def _tri_split(part, pc, ps0, ps1, n_sub, K, order, starts_at_contact, ends_at_c
         bad = np.unique(owner[d < 0])
         if not len(bad):
             break
-        n_sub[bad] *= 2
+        n_sub[bad] = 2 * n_sub[bad] - (starts_at_hull[bad] + 0 if starts_at_hull is not None else 0) \
+            - (ends_at_hull[bad] + 0 if ends_at_hull is not None else 0)  # twice the equal parts
         pending = bad
     else:
         raise MeshError("--cells tri: some channel cells admit no valid split into triangles")
@@ -352,6 +414,33 @@ def _lattice(corners, sides, K, next_id):
     return verts, np.tile(bary, (m, 1, 1)), parent, next_id
 
 
+HULL_CELL = 0.25  # the cell at a hull end: this fraction of the piece's equal parts
+
+
+def _cut(k, n, lo, hi):
+    """Fraction of the piece's range at cut k of n cells: equal parts, but with a hull end
+    (``lo`` at the start, ``hi`` at the end) the cell there is HULL_CELL of a part (the piece
+    has n - lo - hi equal parts and one short cell per hull end)."""
+    k, n = np.asarray(k), np.asarray(n)
+    lo, hi = np.asarray(lo, np.int64), np.asarray(hi, np.int64)
+    base = n - lo - hi
+    t = (k - lo) / base
+    t = np.where((lo == 1) & (k == 1), HULL_CELL / base, t)
+    t = np.where((hi == 1) & (k == n - 1), 1.0 - HULL_CELL / base, t)
+    return np.where(k <= 0, 0.0, np.where(k >= n, 1.0, t))
+
+
+def _hull_warp(frac, lo, hi):
+    """The s fraction of a cell at a hull end, pulled away from the end: v + HULL_WARP v (1 - v)
+    from it. There the channel map J meets the tangent segment tangentially (the channel's height
+    above it grows like the square of the distance in s), so a cell placed at equal steps of s
+    has det J = 0 all along the segment (its nodes' heights are those of an exact parabola);
+    pulled, the height grows linearly from the segment, and the cell is valid."""
+    frac = np.asarray(frac, float)
+    w = HULL_WARP * frac * (1.0 - frac)
+    return np.where(lo, frac + w, np.where(hi, frac - w, frac))
+
+
 def _tri_bary(ref):
     return np.stack([1.0 - ref[:, 0] - ref[:, 1], ref[:, 0], ref[:, 1]], axis=1)
 
@@ -367,7 +456,7 @@ def default_max_angle(order: int) -> float:
 
 def build_mesh(part, order: int = 2, max_angle: float | None = None, layers: int = 1, cells: str = "mixed",
                size: float | None = None, material_ids=None, material_names=("inclusion",)) -> Mesh:
-    """The conforming mesh of a box-mode partition (see module doc); max_angle in radians,
+    """The conforming mesh of a partition, box or hull mode (see module doc); max_angle in radians,
     ``layers`` cells across every channel (1: the minimal mesh), ``size`` the longest cell edge."""
     if size is not None and not (np.isfinite(size) and size > 0):
         raise InputError("--size must be a positive number")
@@ -379,40 +468,68 @@ def build_mesh(part, order: int = 2, max_angle: float | None = None, layers: int
     if max_angle is None:
         max_angle = np.radians(default_max_angle(order))
     sites = part.sites
-    if sites.box is None:
-        raise InputError("gdmesh mesh needs a box domain (give --box or a '# box:' line)")
     if not (0 < max_angle < np.pi / 2):
         raise InputError("--max-angle must be in (0, 90) degrees")
     nd, T, E = sites.n_discs, part.n_triangles, part.n_channels
     cs, ct, rng = part.channel_sites, part.channel_triangles, part.channel_range
     tol = 1e-12 * sites.scale
     box = sites.box
-    box_corners = np.array([[box.x0, box.y0], [box.x1, box.y0], [box.x1, box.y1], [box.x0, box.y1]])
+    if box is not None:
+        box_corners = np.array([[box.x0, box.y0], [box.x1, box.y0], [box.x1, box.y1], [box.x0, box.y1]])
+    else:  # hull mode: no box corners (their 4 ids below stay unused)
+        box_corners = np.zeros((4, 2))
     wallwall = (cs >= nd).all(axis=1)
     corner_end = wallwall & (ct < 0).any(axis=1)
     if np.any(wallwall & (ct < 0).all(axis=1)):
         raise MeshError("a channel between two box sides with no triangle at either end")
-    if np.any(~wallwall & (ct < 0).any(axis=1)):
-        raise InputError("gdmesh mesh needs a box domain: the partition has hull ends")
+    hull_end = ~wallwall[:, None] & (ct < 0)  # (E, 2): the end is an outer common tangent segment
+    if box is not None and hull_end.any():
+        raise MeshError("a channel with a hull end in a box domain (inconsistent partition)")
+    if box is None and nd and not E:
+        raise InputError("gdmesh mesh needs at least two inclusions without a box")
     cc = part.channel_corners
-    zero = ~corner_end & (np.linalg.norm(cc[:, 0] - cc[:, 1], axis=1) <= tol) & \
+    zero = ~corner_end & ~hull_end.any(axis=1) & (np.linalg.norm(cc[:, 0] - cc[:, 1], axis=1) <= tol) & \
         (np.linalg.norm(cc[:, 3] - cc[:, 2], axis=1) <= tol)
     live = np.flatnonzero(~zero & ~corner_end)
 
-    # --- corner ids: 3T touching points + 4 box corners, merged across zero-length channels
+    # --- corner ids: 3T touching points + 4 box corners + 2 per hull end (its points on a and b),
+    # merged across zero-length channels and where two hull ends meet on a disc (a disc that only
+    # touches a straight side of the hull: a hull arc of zero length)
     ze = np.flatnonzero(zero)
     a0, b0 = _end_corners(part, ze, ct[ze, 0])
     a1, b1 = _end_corners(part, ze, ct[ze, 1])
-    nv0 = 3 * T + 4
-    g = coo_matrix((np.ones(2 * len(ze)), (np.r_[a0, b0], np.r_[a1, b1])), shape=(nv0, nv0))
+    he_e, he_end = np.nonzero(hull_end)
+    n_he = len(he_e)
+    he_id = np.full((E, 2), -1, np.int64)
+    he_id[he_e, he_end] = np.arange(n_he)
+    he_pa = np.where((he_end == 0)[:, None], cc[he_e, 0], cc[he_e, 1])  # J(s_end, 0), on a
+    he_pb = np.where((he_end == 0)[:, None], cc[he_e, 3], cc[he_e, 2])  # J(s_end, 1), on b
+    he_pts = np.concatenate([he_pa, he_pb])
+    he_disc = np.r_[cs[he_e, 0], cs[he_e, 1]]
+    nv0 = 3 * T + 4 + 2 * n_he
+    mi, mj = np.zeros(0, np.int64), np.zeros(0, np.int64)
+    if n_he:
+        from scipy.spatial import cKDTree
+
+        pr = cKDTree(he_pts).query_pairs(CONTACT_RTOL * sites.scale, output_type="ndarray")
+        pr = pr[he_disc[pr[:, 0]] == he_disc[pr[:, 1]]]
+        mi, mj = 3 * T + 4 + pr[:, 0], 3 * T + 4 + pr[:, 1]
+    g = coo_matrix((np.ones(2 * len(ze) + len(mi)), (np.r_[a0, b0, mi], np.r_[a1, b1, mj])), shape=(nv0, nv0))
     n_lab, label = connected_components(g, directed=False)
     next_id = n_lab
     groups = []
 
     # --- pieces of channels: a channel whose width vanishes at a contact point s* (touching
     # sites) is cut there into two pieces; the cells at s* are triangles with a corner at the contact
-    la0, lb0 = _end_corners(part, live, ct[live, 0])
-    la1, lb1 = _end_corners(part, live, ct[live, 1])
+    def live_ends(end):
+        ia, ib = np.empty(len(live), np.int64), np.empty(len(live), np.int64)
+        hull = hull_end[live, end]
+        ia[~hull], ib[~hull] = _end_corners(part, live[~hull], ct[live[~hull], end])
+        k = he_id[live[hull], end]
+        ia[hull], ib[hull] = 3 * T + 4 + k, 3 * T + 4 + n_he + k
+        return ia, ib
+    la0, lb0 = live_ends(0)
+    la1, lb1 = live_ends(1)
     s_star = _contacts(part, live)
     touch = np.flatnonzero(np.isfinite(s_star))
     p_live = np.r_[np.arange(len(live)), touch]  # the piece's channel, as an index into live
@@ -430,6 +547,9 @@ def build_mesh(part, order: int = 2, max_angle: float | None = None, layers: int
         h_arc = size / np.sqrt(2.0)
         h_lam = size if cells == "mixed" else size / np.sqrt(2.0)
     n_sub = _subdivisions(part, pc, ps0, ps1, max_angle, h_arc) if len(pc) else np.zeros(0, np.int64)
+    # a piece at a hull end gets one more, short, cell there (see _cut and _hull_warp)
+    p_hull_lo, p_hull_hi = hull_end[pc, 0] & ~start_c, hull_end[pc, 1] & ~end_c
+    n_sub = n_sub + p_hull_lo + p_hull_hi
 
     # --- layers: K across every channel (--size: enough that no segment across a channel, at
     # the subdivision points, and no side of a box-corner triangle exceeds H)
@@ -456,12 +576,18 @@ def build_mesh(part, order: int = 2, max_angle: float | None = None, layers: int
     pcol0 = np.where(start_c[:, None], ccol, col0)
     pcol1 = np.where(end_c[:, None], ccol, col1)
 
+    # --- hull mode: channels along long straight hull sides are long and thin; their quads are
+    # checked (sampled det J) and the pieces with an inverted one cut finer along s
+    if box is None and cells == "mixed" and len(pc):
+        n_sub = _quad_refine(part, pc, ps0, ps1, n_sub, K, order, start_c, end_c, p_hull_lo, p_hull_hi)
+
     # --- triangles only: every channel quad is cut along a diagonal; where neither diagonal
     # gives two certainly valid triangles (Bernstein coefficients of det J), its piece is cut
     # finer along s, until all are
     diag = None
     if cells == "tri":
-        diag, n_sub = _tri_split(part, pc, ps0, ps1, n_sub, K, order, start_c, end_c, size)
+        diag, n_sub = _tri_split(part, pc, ps0, ps1, n_sub, K, order, start_c, end_c, size,
+                                 p_hull_lo, p_hull_hi)
 
     # --- channel cells: n_sub equal parts of s per piece, K equal parts of lam
     n_p = len(pc)
@@ -479,8 +605,11 @@ def build_mesh(part, order: int = 2, max_angle: float | None = None, layers: int
     cell_ch = pc[e_pos]
     c_lo = col_start[e_pos] + i_of  # column at s_i
     s0, s1 = ps0[e_pos], ps1[e_pos]
-    s_lo = s0 + i_of / nn * (s1 - s0)
-    s_hi = np.where(i_of + 1 == nn, s1, s0 + (i_of + 1) / nn * (s1 - s0))
+    hl, hh = p_hull_lo[e_pos], p_hull_hi[e_pos]
+    s_lo = s0 + _cut(i_of, nn, hl, hh) * (s1 - s0)
+    s_hi = np.where(i_of + 1 == nn, s1, s0 + _cut(i_of + 1, nn, hl, hh) * (s1 - s0))
+    hull_lo = hl & (i_of == 0)  # the s-cell starts at a hull end
+    hull_hi = hh & (i_of + 1 == nn)  # it ends at one
     # layer cells: (s-cell, j)
     sc = np.repeat(np.arange(m), K)
     jl = np.tile(np.arange(K), m)
@@ -490,7 +619,7 @@ def build_mesh(part, order: int = 2, max_angle: float | None = None, layers: int
     def place_param(cells, lam, frac):
         """J at layer fraction ``lam`` and s fraction ``frac`` of layer cells ``cells``, (m, k)."""
         c = sc[cells, None]
-        s = s_lo[c] + frac * (s_hi - s_lo)[c]
+        s = s_lo[c] + _hull_warp(frac, hull_lo[c], hull_hi[c]) * (s_hi - s_lo)[c]
         return channel_map(part, cell_ch[c], s, (jl[cells, None] + lam) / K)
 
     cusp_hi = v10 == v11  # the cell ends at a contact point C: triangle (v00, v01, C)
@@ -588,6 +717,13 @@ def build_mesh(part, order: int = 2, max_angle: float | None = None, layers: int
     f_sq = np.r_[s_hi[a_cells], s_lo[b_cells]]
     f_lam = np.r_[np.zeros(len(a_cells)), np.ones(len(b_cells))]
     f_verts = np.stack([centre_id[f_disc], np.r_[A0[a_cells], B1[b_cells]], np.r_[A1[a_cells], B0[b_cells]]], 1)
+    # hull arcs (no box): the parts of a disc's circle between its hull ends, on the domain boundary
+    g_disc, g_sp, g_sq, g_verts, next_id = _hull_arcs(part, he_e, he_end, he_pb, label[3 * T + 4:],
+                                                      centre_id, max_angle, h_arc, next_id)
+    n_hull_fan = len(g_disc)
+    f_disc, f_sp, f_sq = np.r_[f_disc, g_disc], np.r_[f_sp, g_sp], np.r_[f_sq, g_sq]
+    f_ch, f_lam = np.r_[f_ch, np.full(n_hull_fan, -1)], np.r_[f_lam, np.zeros(n_hull_fan)]
+    f_verts = np.concatenate([f_verts, g_verts]).astype(np.int64)
     f_centre = sites.centres[f_disc]
 
     # rings (--size): R equal steps of the radius per disc; ring vertex (v, j) at radius j / R
@@ -616,7 +752,17 @@ def build_mesh(part, order: int = 2, max_angle: float | None = None, layers: int
     def polar(c, rho, t):
         """The fan map in polar parameters: c + rho (A(t) - c), A the arc of fan cell c."""
         s = f_sp[c, None] + t * (f_sq - f_sp)[c, None]
-        arc = channel_map(part, f_ch[c, None], s, f_lam[c, None])
+        on_hull = f_ch[c] < 0
+        if on_hull.any():  # the circle itself: c + r u(s)
+            s = np.broadcast_to(s, np.broadcast_shapes(s.shape, np.shape(rho))).copy()
+            arc = np.empty(s.shape + (2,))
+            ch = ~on_hull
+            if ch.any():
+                arc[ch] = channel_map(part, f_ch[c[ch], None], s[ch], f_lam[c[ch], None])
+            rr = sites.radii[f_disc[c[on_hull]]][:, None, None]
+            arc[on_hull] = f_centre[c[on_hull], None, :] + rr * np.stack([np.cos(s[on_hull]), np.sin(s[on_hull])], -1)
+        else:
+            arc = channel_map(part, f_ch[c, None], s, f_lam[c, None])
         cen = f_centre[c, None, :]
         return cen + rho[..., None] * (arc - cen)
 
@@ -650,10 +796,13 @@ def build_mesh(part, order: int = 2, max_angle: float | None = None, layers: int
             groups.append(_Group("tri", np.stack(verts, 1), place_ring, PART_INCLUSION, f_disc[f_rep[ring]]))
 
     n_vert = next_id
-    return _number(part, groups, n_vert, order, material_ids, material_names, box_corners,
+    n_open = K * n_he + n_hull_fan  # boundary edges in hull mode
+    return _number(part, groups, n_vert, order, material_ids, material_names,
+                   box_corners if box is not None else None, n_open,
                    dict(channels_meshed=int(len(live)), zero_length_channels=int(len(ze)),
                         corner_channels=int(len(ce)), subdivisions=int(m), contacts=int(len(touch)),
-                        layers=K, rings=int(R_disc.max()) if nd else 0))
+                        layers=K, rings=int(R_disc.max()) if nd else 0, hull_ends=int(n_he),
+                        hull_arc_cells=int(n_hull_fan)))
 
 
 # ---------------------------------------------------------------- global numbering
@@ -661,7 +810,7 @@ def build_mesh(part, order: int = 2, max_angle: float | None = None, layers: int
 _EDGES = {"tri": ((0, 1), (1, 2), (2, 0)), "quad": ((0, 1), (1, 2), (2, 3), (3, 0))}
 
 
-def _number(part, groups, n_vert, order, material_ids, material_names, box_corners, stats):
+def _number(part, groups, n_vert, order, material_ids, material_names, box_corners, n_open, stats):
     p = order
     # corner ids that no cell uses (the far end of a zero-length channel, a corner channel's
     # corner end) are dropped: contiguous numbering
@@ -722,7 +871,7 @@ def _number(part, groups, n_vert, order, material_ids, material_names, box_corne
     physical = {"matrix": (2, 1)}
     for k, nm in enumerate(names):
         physical[nm] = (2, 2 + k)
-    for k, nm in enumerate(SIDE_NAMES):
+    for k, nm in enumerate(SIDE_NAMES if box_corners is not None else (HULL_NAME,)):
         physical[nm] = (1, 2 + len(names) + k)
     by_kind = {}
     for grp, conn in zip(groups, conns):
@@ -736,7 +885,7 @@ def _number(part, groups, n_vert, order, material_ids, material_names, box_corne
 
     # --- boundary lines: edges of one cell only, on the box sides
     once = edge_count[edge_id] == 1
-    lines = _boundary_lines(conns, groups, pairs, once, coords, box_corners, p, part.sites.scale)
+    lines = _boundary_lines(conns, groups, pairs, once, coords, box_corners, p, part.sites.scale, n_open)
     mesh = Mesh(coords, order, blocks, lines, physical, stats)
     mesh.stats.update(nodes=len(coords), cells=mesh.n_cells, edges=int(n_edge))
     return mesh
@@ -746,7 +895,7 @@ def _n_int(kind, p):
     return sum(1 for r in reference_nodes(kind, p)[1] if r[0] == 2)
 
 
-def _boundary_lines(conns, groups, pairs, once, coords, box_corners, p, scale):
+def _boundary_lines(conns, groups, pairs, once, coords, box_corners, p, scale, n_open=0):
     pos = 0
     segs = []
     for grp, conn in zip(groups, conns):
@@ -761,6 +910,13 @@ def _boundary_lines(conns, groups, pairs, once, coords, box_corners, p, scale):
                 segs.append(conn[np.ix_(sel, cols)])
         pos += ne * mcells
     segs = np.concatenate(segs) if segs else np.zeros((0, p + 1), np.int64)
+    if box_corners is None:  # hull: the open edges are the hull ends' segments and the hull arcs
+        if len(segs) != n_open:
+            raise MeshError(f"{len(segs)} open mesh edges where the hull has {n_open} (non-conforming)")
+        mid = coords[segs[:, :2]].mean(axis=1)
+        inside = _interior_point(coords, segs) if len(segs) else np.zeros(2)
+        ang = np.arctan2(mid[:, 1] - inside[1], mid[:, 0] - inside[0])
+        return {HULL_NAME: segs[np.argsort(ang, kind="stable")]}
     x0, y0 = box_corners[0]
     x1, y1 = box_corners[2]
     tol = 1e-9 * scale
@@ -781,3 +937,64 @@ def _boundary_lines(conns, groups, pairs, once, coords, box_corners, p, scale):
         t = coords[s[:, 0]] @ np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])[k]
         out[nm] = s[np.argsort(t, kind="stable")]
     return out
+
+
+def _interior_point(coords, segs):
+    """A point inside the (convex) domain: the mean of the boundary edges' midpoints."""
+    return coords[segs[:, :2]].mean(axis=(0, 1))
+
+
+def _hull_arcs(part, he_e, he_end, he_pb, he_label, centre_id, max_angle, h, next_id):
+    """Fan arcs of the discs along the hull: (disc, s_p, s_q, verts (centre, P, Q), next_id).
+
+    A hull end of channel (a, b) at s_end starts the gap of a's circle after the channel's
+    arc when s_end = beta and ends it when s_end = alpha; on b the other way round. Each
+    gap (start vertex != end vertex) runs counterclockwise to the nearest end on its disc,
+    cut into equal angles no larger than max_angle (and no longer than h)."""
+    sites = part.sites
+    n_he = len(he_e)
+    empty = np.zeros(0, np.int64)
+    if not n_he:
+        return empty, np.zeros(0), np.zeros(0), np.zeros((0, 3), np.int64), next_id
+    cs, rng = part.channel_sites, part.channel_range
+    a, b = cs[he_e, 0], cs[he_e, 1]
+    vb = he_pb - sites.centres[b]
+    ang = np.r_[rng[he_e, he_end], np.arctan2(vb[:, 1], vb[:, 0])]
+    disc = np.r_[a, b]
+    vert = np.r_[he_label[:n_he], he_label[n_he:2 * n_he]]
+    start = np.r_[he_end == 1, he_end == 0]
+    finish_by_disc = {}
+    for k in np.flatnonzero(~start):
+        finish_by_disc.setdefault(int(disc[k]), []).append(k)
+    out = []
+    for k in np.flatnonzero(start):
+        d = int(disc[k])
+        cand = np.array(finish_by_disc.get(d, []), np.int64)
+        if not len(cand):
+            raise MeshError("a hull end without its hull arc (inconsistent partition)")
+        if np.any(vert[cand] == vert[k]):
+            continue  # zero-length hull arc: the disc only touches a straight side
+        delta = np.mod(ang[cand] - ang[k], 2 * np.pi)
+        f = cand[np.argmin(delta)]
+        out.append((d, float(ang[k]), float(np.min(delta)), int(vert[k]), int(vert[f])))
+    if not out:
+        return empty, np.zeros(0), np.zeros(0), np.zeros((0, 3), np.int64), next_id
+    gd = np.array([o[0] for o in out], np.int64)
+    g0 = np.array([o[1] for o in out])
+    gl = np.array([o[2] for o in out])
+    vs = np.array([o[3] for o in out], np.int64)
+    vf = np.array([o[4] for o in out], np.int64)
+    n = np.ceil(gl / max_angle)
+    if h is not None:
+        n = np.maximum(n, np.ceil(gl * sites.radii[gd] / h))
+    n = np.maximum(n, 1).astype(np.int64)
+    m = int(n.sum())
+    g = np.repeat(np.arange(len(gd)), n)
+    i = np.arange(m) - np.repeat(np.cumsum(n) - n, n)
+    inner = next_id + np.cumsum(n - 1) - (n - 1)  # first inner vertex of each gap
+    next_id += int((n - 1).sum())
+    p_id = np.where(i == 0, vs[g], inner[g] + i - 1)
+    q_id = np.where(i + 1 == n[g], vf[g], inner[g] + i)
+    sp = g0[g] + i / n[g] * gl[g]
+    sq = np.where(i + 1 == n[g], g0[g] + gl[g], g0[g] + (i + 1) / n[g] * gl[g])
+    return gd[g], sp, sq, np.stack([centre_id[gd[g]], p_id, q_id], axis=1), next_id

@@ -180,10 +180,55 @@ def mesh_report(mesh, part=None) -> dict:
            "jacobian_ratio_min": ratio, "not_positive": bad}
     if part is not None:
         box = part.sites.box
+        if box is not None:
+            domain, kind = box.area, "box"
+        else:  # the convex hull of the discs (its arcs are curved: the total has the arcs' error)
+            from gdmesh.geometry.hull import disc_hull
+
+            c, r = part.sites.centres, part.sites.radii
+            domain, kind = disc_hull(c, r).area(c, r), "hull"
         exact = float(np.pi * np.sum(part.sites.radii ** 2))
-        out.update(box_area=box.area, area_error=abs(area - box.area) / box.area, inclusion_exact=exact,
+        out.update(domain=kind, domain_area=domain, area_error=abs(area - domain) / domain, inclusion_exact=exact,
                    inclusion_error=abs(inclusion - exact) / exact if exact else 0.0)
+        if box is not None:
+            out["box_area"] = box.area
     return out
+
+
+def hull_boundary_distance(points: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """(k,) distance of each point to the boundary of the convex hull of the discs: its straight
+    segments (outer common tangents) and its arcs (a disc's circle, within the arc's angles)."""
+    from gdmesh.geometry.hull import disc_hull
+
+    hull = disc_hull(centres, radii)
+    ends = hull.points(centres, radii)  # (H, 2, 2)
+    p0, p1 = ends[:, 1], np.roll(ends[:, 0], -1, axis=0)  # segment from arc k's end to arc k+1's start
+    x = np.asarray(points, float)[:, None, :]
+    d = p1 - p0
+    dd = np.maximum(np.einsum("hd,hd->h", d, d), 1e-300)
+    t = np.clip(np.einsum("khd,hd->kh", x - p0, d) / dd, 0.0, 1.0)
+    seg = np.linalg.norm(x - (p0 + t[..., None] * d), axis=2).min(axis=1)
+    c, r = centres[hull.sites], radii[hull.sites]
+    v = x - c
+    ang = np.arctan2(v[..., 1], v[..., 0])
+    inside = np.mod(ang - hull.theta[:, 0], 2 * np.pi) <= (hull.theta[:, 1] - hull.theta[:, 0]) + 1e-12
+    arc = np.where(inside, np.abs(np.linalg.norm(v, axis=2) - r), np.inf).min(axis=1)
+    return np.minimum(seg, arc)
+
+
+def line_chord_areas(nodes: np.ndarray, lines: np.ndarray) -> np.ndarray:
+    """(m,) signed area between each Lagrange line (Gmsh order: ends, then inner nodes) and its
+    chord, positive where the curve bulges to the right of its direction (outwards on a
+    counterclockwise boundary, where it adds to the domain): 1/2 of the integral of x dy - y dx over the curve minus the chord's."""
+    p = lines.shape[1] - 1
+    g, w = np.polynomial.legendre.leggauss(p + 2)
+    N, dN = _lagrange_1d(p, g)
+    xy = nodes[lines]
+    x = np.einsum("qk,mkd->mqd", N, xy)
+    dx = np.einsum("qk,mkd->mqd", dN, xy)
+    curve = 0.5 * np.einsum("q,mq->m", w, x[..., 0] * dx[..., 1] - x[..., 1] * dx[..., 0])
+    a, b = xy[:, 0], xy[:, 1]
+    return curve - 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
 
 
 def _bernstein_tri(d: int):
@@ -203,14 +248,24 @@ def _bernstein_tri(d: int):
     return pts, np.linalg.inv(M)
 
 
-def triangles_certainly_valid(xy: np.ndarray, order: int, margin: float = 0.0) -> np.ndarray:
+def triangles_certainly_valid(xy: np.ndarray, order: int, margin: float = 0.0, free=None) -> np.ndarray:
     """(m,) True where det J > 0 on the whole cell is certain: every Bernstein coefficient of
     det J (a polynomial of degree 2 (order - 1)) exceeds ``margin`` times their largest.
-    ``xy`` (m, n, 2): the nodes of Gmsh-ordered triangles of ``order``."""
+    ``xy`` (m, n, 2): the nodes of Gmsh-ordered triangles of ``order``. ``free`` (m, 3) bool:
+    corners where det J may vanish (a zero angle of the geometry): their coefficient (det J at
+    the corner) need only be >= -1e-9 times the largest, so det J > 0 everywhere but there."""
     pts, inv = _bernstein_tri(2 * (order - 1))
     du, dv = shape_derivatives("tri", order, pts)
     xu = np.einsum("qk,mkd->mqd", du, xy)
     xv = np.einsum("qk,mkd->mqd", dv, xy)
     det = xu[..., 0] * xv[..., 1] - xu[..., 1] * xv[..., 0]
     coef = det @ inv.T
-    return coef.min(axis=1) > margin * np.abs(coef).max(axis=1)
+    big = np.abs(coef).max(axis=1)
+    if free is None or not np.any(free):
+        return coef.min(axis=1) > margin * big
+    d = 2 * (order - 1)
+    lower = np.repeat((margin * big)[:, None], coef.shape[1], axis=1)
+    if d:
+        for k, col in enumerate((0, d, coef.shape[1] - 1)):  # lattice points (0,0), (d,0), (0,d)
+            lower[:, col] = np.where(free[:, k], -1e-9 * big, lower[:, col])
+    return (coef > lower).all(axis=1)
