@@ -53,6 +53,27 @@ def partition_of(name):
     return _PARTS[name]
 
 
+def check_box_mesh_file(gm, path, inc, order, only_kind=None):
+    """gmsh reads the file: every cell minSICN > 0 (and of ``only_kind`` if given),
+    total area = box area, inclusion area within the order's bound, conforming."""
+    nodes, groups = read_back(gm, path)
+    total, incl, blocks = 0.0, 0.0, []
+    for (dim, gname), els in groups.items():
+        if dim == 2:
+            for t, tags, conn, ent in els:
+                assert only_kind is None or KIND[t] == only_kind
+                assert gm.model.mesh.getElementQualities(tags, "minSICN").min() > 0
+                a = gmsh_area(gm, t, tags, ent).sum()
+                total += a
+                incl += a if gname != "matrix" else 0.0
+                blocks.append((KIND[t], conn))
+    assert abs(total - inc.box.area) <= 1e-12 * inc.box.area
+    exact = np.pi * np.sum(inc.radii ** 2)
+    if order in INCLUSION_BOUND:
+        assert abs(incl - exact) <= INCLUSION_BOUND[order] * exact
+    assert conformity(blocks, nodes, (inc.box.x0, inc.box.y0, inc.box.x1, inc.box.y1))["problems"] == []
+
+
 def mesh_of(name, order, **kw):
     inc, part = partition_of(name)
     return inc, part, build_mesh(part, order=order, material_ids=inc.material_ids,
@@ -293,22 +314,7 @@ def test_triangles_only(gm, tmp_path, name, order, layers):
     assert [b.kind for b in mesh.blocks] == ["tri"]
     path = tmp_path / "t.msh"
     write_mesh(mesh, str(path))
-    nodes, groups = read_back(gm, path)
-    total, incl, blocks = 0.0, 0.0, []
-    for (dim, gname), els in groups.items():
-        if dim == 2:
-            for t, tags, conn, ent in els:
-                assert KIND[t] == "tri"
-                assert gm.model.mesh.getElementQualities(tags, "minSICN").min() > 0
-                a = gmsh_area(gm, t, tags, ent).sum()
-                total += a
-                incl += a if gname != "matrix" else 0.0
-                blocks.append((KIND[t], conn))
-    assert abs(total - inc.box.area) <= 1e-12 * inc.box.area
-    exact = np.pi * np.sum(inc.radii ** 2)
-    if order in INCLUSION_BOUND:
-        assert abs(incl - exact) <= INCLUSION_BOUND[order] * exact
-    assert conformity(blocks, nodes, (inc.box.x0, inc.box.y0, inc.box.x1, inc.box.y1))["problems"] == []
+    check_box_mesh_file(gm, path, inc, order, only_kind="tri")
 
 
 @pytest.mark.parametrize("cells", ["mixed", "tri"])
@@ -321,21 +327,7 @@ def test_size_bounds_every_edge(gm, tmp_path, name, size, order, cells):
     assert longest <= size * (1 + 1e-9)
     path = tmp_path / "h.msh"
     write_mesh(mesh, str(path))
-    nodes, groups = read_back(gm, path)
-    total, incl, blocks = 0.0, 0.0, []
-    for (dim, gname), els in groups.items():
-        if dim == 2:
-            for t, tags, conn, ent in els:
-                assert gm.model.mesh.getElementQualities(tags, "minSICN").min() > 0
-                a = gmsh_area(gm, t, tags, ent).sum()
-                total += a
-                incl += a if gname != "matrix" else 0.0
-                blocks.append((KIND[t], conn))
-    assert abs(total - inc.box.area) <= 1e-12 * inc.box.area
-    exact = np.pi * np.sum(inc.radii ** 2)
-    if order in INCLUSION_BOUND:
-        assert abs(incl - exact) <= INCLUSION_BOUND[order] * exact
-    assert conformity(blocks, nodes, (inc.box.x0, inc.box.y0, inc.box.x1, inc.box.y1))["problems"] == []
+    check_box_mesh_file(gm, path, inc, order)
     # inclusion boundary nodes stay on their circles
     for b in mesh.blocks:
         if b.kind != "tri":

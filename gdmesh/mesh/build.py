@@ -256,6 +256,15 @@ SPLITS = (((0, 1, 2), (0, 2, 3)), ((0, 1, 3), (1, 2, 3)))
 MAX_SPLIT_ROUNDS = 10
 
 
+def _layer_cells(n_sub, pieces):
+    """For the cells along the given channel pieces: each cell's piece, its index
+    along the piece, and the piece's number of cells."""
+    ns = n_sub[pieces]
+    e_pos = np.repeat(pieces, ns)
+    i_of = np.arange(len(e_pos)) - np.repeat(np.cumsum(ns) - ns, ns)
+    return e_pos, i_of, n_sub[e_pos]
+
+
 def _quad_refine(part, pc, ps0, ps1, n_sub, K, order, start_c, end_c, hl, hh, rounds=6):
     """n_sub raised (doubling the equal parts) on the pieces where a channel quad's det J, sampled
     at a 7 x 7 lattice, is not positive (cells at a contact or a hull end are not checked)."""
@@ -265,11 +274,7 @@ def _quad_refine(part, pc, ps0, ps1, n_sub, K, order, start_c, end_c, hl, hh, ro
     n_sub = n_sub.copy()
     pending = np.arange(len(pc))
     for _ in range(rounds):
-        ns = n_sub[pending]
-        m = int(ns.sum())
-        e_pos = np.repeat(pending, ns)
-        i_of = np.arange(m) - np.repeat(np.cumsum(ns) - ns, ns)
-        nn = n_sub[e_pos]
+        e_pos, i_of, nn = _layer_cells(n_sub, pending)
         lo, hi = hl[e_pos], hh[e_pos]
         skip = ((start_c[e_pos] | lo) & (i_of == 0)) | ((end_c[e_pos] | hi) & (i_of + 1 == nn))
         cell = np.flatnonzero(~skip)
@@ -306,11 +311,8 @@ def _tri_split(part, pc, ps0, ps1, n_sub, K, order, starts_at_contact, ends_at_c
 
     def check(pieces):
         """Per layer cell of ``pieces``: the chosen diagonal or -1, and the cell's piece."""
-        ns = n_sub[pieces]
-        m = int(ns.sum())
-        e_pos = np.repeat(pieces, ns)
-        i_of = np.arange(m) - np.repeat(np.cumsum(ns) - ns, ns)
-        nn = n_sub[e_pos]
+        e_pos, i_of, nn = _layer_cells(n_sub, pieces)
+        m = len(e_pos)
         s0, s1 = ps0[e_pos], ps1[e_pos]
         hl = np.zeros(m, bool) if starts_at_hull is None else starts_at_hull[e_pos]
         hh = np.zeros(m, bool) if ends_at_hull is None else ends_at_hull[e_pos]
