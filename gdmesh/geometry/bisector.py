@@ -16,44 +16,48 @@ def bisector_point(sites, a, b, s):
 
     ``a`` must be a disc unless both a and b are box sides. At infinity (the
     asymptote of an unbounded edge) x is returned as c_a + u(s): callers use
-    only its direction there.
+    only its direction there. Each kind of pair is computed on its own rows.
     """
     a, b, s = np.broadcast_arrays(np.asarray(a), np.asarray(b), np.asarray(s, float))
+    shape = s.shape
+    a, b, s = a.reshape(-1), b.reshape(-1), s.reshape(-1)
     n_d = sites.n_discs
-    u = np.stack([np.cos(s), np.sin(s)], axis=-1)
-    ai = np.where(a < n_d, a, 0)
-    bi = np.where(b < n_d, b, 0)
-    ca, ra = sites.centres[ai], sites.radii[ai]
-    # b a disc: rho = (|d|^2 - (r_b - r_a)^2) / (2 ((r_b - r_a) - d.u)), d = c_a - c_b
-    d = ca - sites.centres[bi]
-    dr = sites.radii[bi] - ra
-    num = np.einsum("...k,...k->...", d, d) - dr * dr
-    den = 2.0 * (dr - np.einsum("...k,...k->...", d, u))
-    if len(sites.offsets):
-        wb = np.where(b < n_d, 0, b - n_d)
-        n, off = sites.normals[wb], sites.offsets[wb]
-        # b a side: rho = (h + r_a) / (1 - n.u), h = n.c_a - b
-        side_num = np.einsum("...k,...k->...", n, ca) - off + ra
-        side_den = 1.0 - np.einsum("...k,...k->...", n, u)
-        num = np.where(b < n_d, num, side_num)
-        den = np.where(b < n_d, den, side_den)
-    at_inf = ~(den > 1e-300 * np.abs(num))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rho = np.where(at_inf, 1.0, num / np.where(at_inf, 1.0, den))
-    x = ca + rho[..., None] * u
-    both_sides = (a >= n_d) & (b >= n_d)
-    if np.any(both_sides):
-        wa = np.where(a >= n_d, a - n_d, 0)
-        wb = np.where(b >= n_d, b - n_d, 0)
+    x = np.empty((len(s), 2))
+    at_inf = np.zeros(len(s), bool)
+    a_disc, b_disc = a < n_d, b < n_d
+    for rows, side in ((np.flatnonzero(a_disc & b_disc), False), (np.flatnonzero(a_disc & ~b_disc), True)):
+        if not len(rows):
+            continue
+        ca, ra = sites.centres[a[rows]], sites.radii[a[rows]]
+        ux, uy = np.cos(s[rows]), np.sin(s[rows])
+        if side:
+            # b a side: rho = (h + r_a) / (1 - n.u), h = n.c_a - b
+            w = b[rows] - n_d
+            nrm = sites.normals[w]
+            num = nrm[:, 0] * ca[:, 0] + nrm[:, 1] * ca[:, 1] - sites.offsets[w] + ra
+            den = 1.0 - (nrm[:, 0] * ux + nrm[:, 1] * uy)
+        else:
+            # b a disc: rho = (|d|^2 - (r_b - r_a)^2) / (2 ((r_b - r_a) - d.u)), d = c_a - c_b
+            d = ca - sites.centres[b[rows]]
+            dr = sites.radii[b[rows]] - ra
+            num = d[:, 0] ** 2 + d[:, 1] ** 2 - dr * dr
+            den = 2.0 * (dr - (d[:, 0] * ux + d[:, 1] * uy))
+        inf = ~(den > 1e-300 * np.abs(num))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rho = np.where(inf, 1.0, num / np.where(inf, 1.0, den))
+        x[rows, 0] = ca[:, 0] + rho * ux
+        x[rows, 1] = ca[:, 1] + rho * uy
+        at_inf[rows] = inf
+    rows = np.flatnonzero(~a_disc & ~b_disc)
+    if len(rows):
+        wa, wb = a[rows] - n_d, b[rows] - n_d
         na, nb = sites.normals[wa], sites.normals[wb]
-        tau = np.stack([-na[..., 1], na[..., 0]], axis=-1)
-        foot = s[..., None] * tau + sites.offsets[wa][..., None] * na
+        tau = np.stack([-na[:, 1], na[:, 0]], axis=-1)
+        foot = s[rows, None] * tau + sites.offsets[wa][:, None] * na
         # x = foot + t n_a with n_b.x - b_b = t
-        with np.errstate(divide="ignore", invalid="ignore"):  # rows that are not two sides
-            t = (np.einsum("...k,...k->...", nb, foot) - sites.offsets[wb]) / (1.0 - np.einsum("...k,...k->...", na, nb))
-        x = np.where(both_sides[..., None], foot + t[..., None] * na, x)
-        at_inf = at_inf & ~both_sides
-    return x, at_inf
+        t = (np.einsum("ij,ij->i", nb, foot) - sites.offsets[wb]) / (1.0 - np.einsum("ij,ij->i", na, nb))
+        x[rows] = foot + t[:, None] * na
+    return x.reshape(shape + (2,)), at_inf.reshape(shape)
 
 
 def channel_points(sites, a, b, s):

@@ -816,7 +816,8 @@ def _number(part, groups, n_vert, order, material_ids, material_names, box_corne
     p = order
     # corner ids that no cell uses (the far end of a zero-length channel, a corner channel's
     # corner end) are dropped: contiguous numbering
-    used = np.unique(np.concatenate([g.verts.reshape(-1) for g in groups]))
+    used = np.sort(np.concatenate([g.verts.reshape(-1) for g in groups]))
+    used = used[np.r_[True, used[1:] != used[:-1]]] if len(used) else used  # np.unique by sorting: faster
     remap = np.full(n_vert, -1, np.int64)
     remap[used] = np.arange(len(used))
     for g in groups:
