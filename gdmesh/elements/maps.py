@@ -23,13 +23,6 @@ def channel_map(part, channel, s, lam):
     return (1.0 - lam)[..., None] * pa + lam[..., None] * pb
 
 
-def channel_map_unit(part, channel, xi, lam):
-    """J_E on the unit square: s = alpha + xi (beta - alpha), xi and lam in [0, 1]."""
-    channel, xi = np.broadcast_arrays(np.asarray(channel), np.asarray(xi, float))
-    rng = part.channel_range[channel]
-    return channel_map(part, channel, rng[..., 0] + xi * (rng[..., 1] - rng[..., 0]), lam)
-
-
 def triangle_map(part, triangle, bary):
     """Points of triangles ``triangle`` (...) at barycentric coordinates ``bary`` (..., 3)."""
     p = part.triangle_points[np.asarray(triangle)]

@@ -67,21 +67,6 @@ class Sites:
         corners = np.array([[b.x0, b.y0], [b.x1, b.y0], [b.x1, b.y1], [b.x0, b.y1]])
         return np.stack([corners, np.roll(corners, -1, axis=0)], axis=1)
 
-    def distance(self, x: np.ndarray, site: np.ndarray) -> np.ndarray:
-        """Distance from points x (..., 2) to sites (...) (broadcast)."""
-        site = np.asarray(site)
-        is_disc = site < self.n_discs
-        d = np.empty(np.broadcast_shapes(x.shape[:-1], site.shape))
-        di = np.where(is_disc, site, 0)
-        wi = np.where(is_disc, 0, site - self.n_discs)
-        disc_d = np.linalg.norm(x - self.centres[di], axis=-1) - self.radii[di]
-        if len(self.offsets):
-            wall_d = np.einsum("...k,...k->...", x, self.normals[wi]) - self.offsets[wi]
-            d[...] = np.where(is_disc, disc_d, wall_d)
-        else:
-            d[...] = disc_d
-        return d
-
     def project(self, x: np.ndarray, site: np.ndarray) -> np.ndarray:
         """Nearest point of each site to x (x outside the site); broadcasts x (..., 2) with site (...)."""
         site = np.asarray(site)

@@ -81,13 +81,6 @@ class InclusionSet:
         return InclusionSet(self.centres, self.radii, self.material_ids, self.material_names,
                             box, self.source, self.locate, box_where)
 
-    def bounds(self) -> tuple[float, float, float, float]:
-        """Bounding box of the inclusions themselves."""
-        lo = (self.centres - self.radii[:, None]).min(axis=0)
-        hi = (self.centres + self.radii[:, None]).max(axis=0)
-        return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
-
-
 def material_index(materials) -> tuple[tuple[str, ...], np.ndarray]:
     """Names in order of first appearance, and each item's index into them."""
     values = np.asarray(list(materials), dtype=object).astype(str)
