@@ -53,20 +53,41 @@ def partition_of(name):
     return _PARTS[name]
 
 
+def tally_cells(gm, groups, check):
+    """Walk the 2D blocks read back from a .msh: ``check(t, tags, conn, ent)`` asserts
+    their quality (and returns how many cells it let off); every cell has area > 0.
+    Returns total area, inclusion area, [(kind, conn)], the number of cells, cells let off."""
+    total, incl, blocks, n2, let_off = 0.0, 0.0, [], 0, 0
+    for (dim, gname), els in groups.items():
+        if dim != 2:
+            continue
+        for t, tags, conn, ent in els:
+            let_off += check(t, tags, conn, ent) or 0
+            a = gmsh_area(gm, t, tags, ent)
+            assert (a > 0).all()
+            total += a.sum()
+            if gname != "matrix":
+                incl += a.sum()
+            blocks.append((KIND[t], conn))
+            n2 += len(tags)
+    return total, incl, blocks, n2, let_off
+
+
+def positive_sicn(gm, kind=None, order=None):
+    """A tally check: gmsh's minSICN > 0 for every cell (of ``kind`` and ``order`` if given)."""
+    def check(t, tags, conn, ent):
+        assert kind is None or KIND[t] == kind
+        assert order is None or gm.model.mesh.getElementProperties(t)[2] == order
+        q = gm.model.mesh.getElementQualities(tags, "minSICN")
+        assert q.min() > 0, (t, q.min())
+    return check
+
+
 def check_box_mesh_file(gm, path, inc, order, only_kind=None):
     """gmsh reads the file: every cell minSICN > 0 (and of ``only_kind`` if given),
     total area = box area, inclusion area within the order's bound, conforming."""
     nodes, groups = read_back(gm, path)
-    total, incl, blocks = 0.0, 0.0, []
-    for (dim, gname), els in groups.items():
-        if dim == 2:
-            for t, tags, conn, ent in els:
-                assert only_kind is None or KIND[t] == only_kind
-                assert gm.model.mesh.getElementQualities(tags, "minSICN").min() > 0
-                a = gmsh_area(gm, t, tags, ent).sum()
-                total += a
-                incl += a if gname != "matrix" else 0.0
-                blocks.append((KIND[t], conn))
+    total, incl, blocks, _, _ = tally_cells(gm, groups, positive_sicn(gm, only_kind))
     assert abs(total - inc.box.area) <= 1e-12 * inc.box.area
     exact = np.pi * np.sum(inc.radii ** 2)
     if order in INCLUSION_BOUND:
@@ -133,21 +154,7 @@ def test_msh_valid_conforming_and_exact_area(gm, tmp_path, name, order):
     nodes, groups = read_back(gm, path)
     assert len(nodes) == len(mesh.nodes)
     box = inc.box
-    total, incl, blocks, n2 = 0.0, 0.0, [], 0
-    for (dim, gname), els in groups.items():
-        if dim != 2:
-            continue
-        for t, tags, conn, ent in els:
-            q = gm.model.mesh.getElementQualities(tags, "minSICN")
-            assert q.min() > 0, (gname, t, q.min())
-            a = gmsh_area(gm, t, tags, ent)
-            assert (a > 0).all()
-            total += a.sum()
-            if gname != "matrix":
-                incl += a.sum()
-            blocks.append((KIND[t], conn))
-            n2 += len(tags)
-            assert gm.model.mesh.getElementProperties(t)[2] == order
+    total, incl, blocks, n2, _ = tally_cells(gm, groups, positive_sicn(gm, order=order))
     # every 2D cell in exactly one physical group
     assert n2 == mesh.n_cells
     all_tags = np.concatenate([tags for (d, _), els in groups.items() if d == 2 for _, tags, _, _ in els])
@@ -607,19 +614,8 @@ def test_hull_msh_valid_conforming_and_exact_area(gm, tmp_path, name, order):
     nodes, groups = read_back(gm, path)
     assert len(nodes) == len(mesh.nodes)
     at_tangent = _at_tangent_points(nodes, c, r)
-    total, incl, blocks, n2, let_off = 0.0, 0.0, [], 0, 0
-    for (dim, gname), els in groups.items():
-        if dim != 2:
-            continue
-        for t, tags, conn, ent in els:
-            let_off += _check_hull_cells(gm, t, tags, conn, ent, at_tangent, nodes)
-            a = gmsh_area(gm, t, tags, ent)
-            assert (a > 0).all()
-            total += a.sum()
-            if gname != "matrix":
-                incl += a.sum()
-            blocks.append((KIND[t], conn))
-            n2 += len(tags)
+    total, incl, blocks, n2, let_off = tally_cells(
+        gm, groups, lambda t, tags, conn, ent: _check_hull_cells(gm, t, tags, conn, ent, at_tangent, nodes))
     assert n2 == mesh.n_cells
     assert let_off <= 0.002 * n2  # a few slivers (only on fig1_700's long hull sides)
     assert sorted(nm for d, nm in groups if d == 1) == ["boundary"]
