@@ -569,10 +569,12 @@ def _at_tangent_points(nodes, centres, radii):
 
 
 def _check_hull_cells(gm, t, tags, conn, ent, at_tangent, nodes):
-    """minSICN > 0 for every cell but those with a corner at a tangent point (the geometry's zero
-    angle between a tangent segment and its disc) and the slivers of the partition along long
-    straight hull sides (corner aspect ratio above 1e4, where gmsh's minSICN gives 0 or NaN);
-    every cell has det J > 0 at every Gauss point. Returns the number of those slivers."""
+    """Every cell valid by gmsh's rigorous test (minDetJac: a Bernstein lower bound of det J over
+    the cell, > 0) and det J > 0 at every Gauss point; minSICN > 0 for every cell but those with
+    a corner at a tangent point (the geometry's zero angle between a tangent segment and its
+    disc) and the slivers of the partition along long straight hull sides (corner aspect ratio
+    above 1e4: a shape measure that small is below gmsh's resolution and reads 0 or NaN).
+    Returns the number of those slivers."""
     corners = 3 if KIND[t] == "tri" else 4
     cusp = at_tangent[conn[:, :corners]].any(axis=1)
     xy = nodes[conn[:, :corners]]
@@ -583,6 +585,7 @@ def _check_hull_cells(gm, t, tags, conn, ent, at_tangent, nodes):
     sliver = longest ** 2 > 1e4 * area
     q = gm.model.mesh.getElementQualities(tags, "minSICN")
     assert (q[~cusp & ~sliver] > 0).all(), q[~cusp & ~sliver].min()
+    assert (np.asarray(gm.model.mesh.getElementQualities(tags, "minDetJac")) > 0).all()
     _, _, o, _, _, _ = gm.model.mesh.getElementProperties(t)
     pts, w = gm.model.mesh.getIntegrationPoints(t, "Gauss%d" % (2 * o + 2))
     _, det, _ = gm.model.mesh.getJacobians(t, pts, tag=ent)
