@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from gdmesh.io.atomic import atomic_output, atomic_path
+from gdmesh.io.text import table
 from gdmesh.mesh.reference import GMSH_TYPE, LINE_TYPE
 
 CELL_DATA = ("material", "part", "site")
@@ -37,24 +38,13 @@ VTK_TYPE = {("tri", 1): 5, ("quad", 1): 9, ("tri", 2): 69, ("quad", 2): 70, ("tr
 VTK_FROM_GMSH = {("quad", 3): [0, 1, 2, 3, 4, 5, 6, 7, 9, 8, 11, 10, 12, 13, 15, 14]}
 
 
-def _table(arr, item: str, sep: str = " ", end: str = "\n", chunk: int = 65536) -> str:
-    """Rows of a 2D array as text: ``item`` (e.g. "%d", "%r") per entry; no trailing newline."""
-    arr = np.asarray(arr)
-    if arr.ndim == 1:
-        arr = arr[:, None]
-    if not len(arr):
-        return ""
-    row = sep.join([item] * arr.shape[1])
-    out = []
-    for k in range(0, len(arr), chunk):
-        part = arr[k:k + chunk]
-        out.append((end.join([row] * len(part))) % tuple(part.reshape(-1).tolist()))
-    return end.join(out)
+def _table(*blocks) -> str:
+    """Rows of arrays side by side as text (integers as integers, floats with 17 digits)."""
+    return table(*blocks).decode("ascii")
 
 
 def _fmt_nodes(tags, xy):
-    return _table(np.concatenate([tags[:, None].astype(object), xy.astype(object),
-                                  np.zeros((len(xy), 1), dtype=object)], axis=1), "%r")
+    return _table(tags, xy, np.zeros(len(xy)))
 
 
 def _cells_2d(mesh):
@@ -71,7 +61,7 @@ def _cells_2d(mesh):
 def _rows(first_tag, conn, extra=()):
     tags = np.arange(first_tag, first_tag + len(conn))
     cols = [tags[:, None]] + [np.full((len(conn), 1), x) for x in extra] + [conn + 1]
-    return _table(np.concatenate(cols, axis=1).astype(np.int64), "%d")
+    return _table(np.concatenate(cols, axis=1).astype(np.int64))
 
 
 def msh_text(mesh, version: str = "4.1") -> str:
@@ -117,9 +107,8 @@ def msh_text(mesh, version: str = "4.1") -> str:
             ent.append(f"{k + 1} {lo[0]!r} {lo[1]!r} 0 {hi[0]!r} {hi[1]!r} 0 1 {pid} 0")
         out.append("$Entities\n" + "\n".join(ent) + "\n$EndEntities")
         first = surf_tag[used2[0]] if used2 else 1
-        xyz = np.concatenate([nodes, np.zeros((n, 1))], axis=1)
-        out.append(f"$Nodes\n1 {n} 1 {n}\n2 {first} 0 {n}\n" + _table(np.arange(1, n + 1), "%d") + "\n" +
-                   _table(xyz, "%r") + "\n$EndNodes")
+        out.append(f"$Nodes\n1 {n} 1 {n}\n2 {first} 0 {n}\n" + _table(np.arange(1, n + 1)) + "\n" +
+                   _table(nodes, np.zeros(n)) + "\n$EndNodes")
         blocks = []
         tag = 1
         for pid, kind, conn, *_ in cells:
@@ -134,7 +123,7 @@ def msh_text(mesh, version: str = "4.1") -> str:
         vals = [c[3 + k] for c in cells] + \
             [np.full(len(conn), pid if name == "material" else -1) for _, pid, conn in sides]
         vals = np.concatenate(vals) if vals else np.zeros(0, int)
-        body = _table(np.stack([np.arange(1, len(vals) + 1), vals], axis=1).astype(np.int64), "%d")
+        body = _table(np.arange(1, len(vals) + 1), vals.astype(np.int64))
         out.append(f'$ElementData\n1\n"{name}"\n1\n0.0\n3\n0\n1\n{len(vals)}\n{body}\n$EndElementData')
     return "\n".join(out) + "\n"
 
@@ -155,7 +144,7 @@ def vtu_text(mesh) -> str:
 
     def arr(typ, name, values, comps=None):
         attr = f' NumberOfComponents="{comps}"' if comps else ""
-        body = _table(values, "%r" if typ.startswith("Float") else "%d")
+        body = _table(np.asarray(values, np.float64 if typ.startswith("Float") else np.int64))
         return f'<DataArray type="{typ}" Name="{name}"{attr} format="ascii">\n{body}\n</DataArray>'
 
     pts = np.concatenate([mesh.nodes, np.zeros((n, 1))], axis=1)
