@@ -10,7 +10,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from gdmesh.cli.options import box_option, input_argument, input_format_option, load_inclusions
+from gdmesh.cli.options import box_option, input_argument, input_format_option, load_inclusions, require_domain
 from gdmesh.errors import InputError
 from gdmesh.io.mesh_io import FORMATS, write_mesh
 from gdmesh.mesh import build_mesh
@@ -76,9 +76,7 @@ def command(input, output, fmt, order, max_angle, cells, size, layers, msh_versi
         log.info("mesh: XDMF holds one cell type: triangles only (--cells tri)")
         cells = "tri"
     inc, _ = load_inclusions(input, box, input_format)
-    if inc.box is None and len(inc.radii) < 2:
-        raise InputError(f"{inc.source}: without a box (a '# box:' line, domain.box, or --box) the domain is "
-                         "the inclusions' convex hull: give at least two")
+    require_domain(inc)
     t0 = time.perf_counter()
     part = build_partition(inc.centres, inc.radii, inc.box)
     t1 = time.perf_counter()

@@ -46,3 +46,10 @@ def load_inclusions(path: str, box=None, fmt=None):
         log.info("%d inclusion(s) touch the box", len(check.touching_box))
     log.debug("read %d inclusions from %s", len(inc), inc.source)
     return inc, check
+
+
+def require_domain(inc) -> None:
+    """A hull domain needs two inclusions (one disc has no convex hull to partition)."""
+    if inc.box is None and len(inc.radii) < 2:
+        raise InputError(f"{inc.source}: without a box (a '# box:' line, domain.box, or --box) the domain is "
+                         "the inclusions' convex hull: give at least two")
