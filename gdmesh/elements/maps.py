@@ -12,15 +12,21 @@ from __future__ import annotations
 
 import numpy as np
 
-from gdmesh.geometry.bisector import channel_points
+from gdmesh.geometry.bisector import CHUNK, channel_points_flat
 
 
 def channel_map(part, channel, s, lam):
     """J_E(s, lam) for channels ``channel`` (broadcast with s and lam); returns (..., 2)."""
     channel, s, lam = np.broadcast_arrays(np.asarray(channel), np.asarray(s, float), np.asarray(lam, float))
-    a, b = part.channel_sites[channel, 0], part.channel_sites[channel, 1]
-    pa, pb = channel_points(part.sites, a, b, s)
-    return (1.0 - lam)[..., None] * pa + lam[..., None] * pb
+    shape = s.shape
+    channel, s, lam = channel.reshape(-1), s.reshape(-1), lam.reshape(-1)
+    out = np.empty((len(s), 2))
+    for k in range(0, len(s), CHUNK):  # cache-sized passes, as in channel_points
+        sl = slice(k, k + CHUNK)
+        sites = part.channel_sites[channel[sl]]
+        pa, pb = channel_points_flat(part.sites, sites[:, 0], sites[:, 1], s[sl])
+        out[sl] = (1.0 - lam[sl, None]) * pa + lam[sl, None] * pb  # exactly pa, pb at lam = 0, 1
+    return out.reshape(shape + (2,))
 
 
 def triangle_map(part, triangle, bary):

@@ -71,11 +71,12 @@ def channel_points(sites, a, b, s):
     # in chunks: the temporaries stay in cache (3x faster on millions of points)
     for k in range(0, len(s), CHUNK):
         sl = slice(k, k + CHUNK)
-        pa[sl], pb[sl] = _channel_points(sites, a[sl], b[sl], s[sl])
+        pa[sl], pb[sl] = channel_points_flat(sites, a[sl], b[sl], s[sl])
     return pa.reshape(shape + (2,)), pb.reshape(shape + (2,))
 
 
-def _channel_points(sites, a, b, s):
+def channel_points_flat(sites, a, b, s):
+    """channel_points of flat arrays in one pass (callers chunk them)."""
     x, at_inf = bisector_point(sites, a, b, s)
     pa = sites.project(x, a)
     pb = sites.project(x, b)
