@@ -77,25 +77,43 @@ def run_gdmesh(inc, order, tmp):
     return dict(time=dt, cells=n, qmin=qmin, bad=bad, incl=incl, edge=edge, report=rep)
 
 
-def run_peer(inc, order, size):
+def generate(path, n, radius, box, seed, *extra):
+    """A random sample from `gdmesh generate` (the same arguments give the same file)."""
+    subprocess.run([sys.executable, "-m", "gdmesh", "generate", "-n", str(n), "--radius", radius, "--box", box,
+                    "--seed", str(seed), *extra, "-o", str(path)], check=True, cwd=ROOT)
+    return path
+
+
+def occ_mesh(inc, order, size, curvature=12, circle_points=7, optimize=None):
+    """The peer's mesh in the current gmsh model: box and disks in OCC, ``occ.fragment``, 2D mesh
+    with Mesh.MeshSizeMax ``size``, ``curvature`` elements per 2 pi (Mesh.MeshSizeFromCurvature,
+    0: off) and at least ``circle_points`` per circle (Mesh.MinimumCirclePoints, gmsh's default
+    7), setOrder(order); ``optimize`` a gmsh.model.mesh.optimize method run after it (e.g.
+    "HighOrder"; None: gmsh's default, no high-order optimization). Returns the set of the
+    inclusion surfaces' tags."""
     gmsh.clear()
-    t0 = time.perf_counter()
     occ = gmsh.model.occ
     b = inc.box
     rect = occ.addRectangle(b.x0, b.y0, 0, b.x1 - b.x0, b.y1 - b.y0)
     disks = [occ.addDisk(float(x), float(y), 0, float(r), float(r)) for (x, y), r in zip(inc.centres, inc.radii)]
-    out, _ = occ.fragment([(2, rect)], [(2, d) for d in disks])
+    _, pieces = occ.fragment([(2, rect)], [(2, d) for d in disks])
     occ.synchronize()
-    # inclusion surfaces: those whose centre of mass is a disc centre
-    incl = set()
-    for dim, tag in out:
-        c = np.array(occ.getCenterOfMass(dim, tag)[:2])
-        if np.min(np.linalg.norm(inc.centres - c, axis=1) / inc.radii) < 1e-6:
-            incl.add(tag)
+    # inclusion surfaces: the pieces of the disks (pieces[0] is the rectangle's: matrix and disks;
+    # a centre-of-mass test would also take the matrix of a symmetric cell for an inclusion)
+    incl = {tag for piece in pieces[1:] for _, tag in piece}
     gmsh.option.setNumber("Mesh.MeshSizeMax", size)
-    gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 12)
+    gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", curvature)
+    gmsh.option.setNumber("Mesh.MinimumCirclePoints", circle_points)
     gmsh.model.mesh.generate(2)
     gmsh.model.mesh.setOrder(order)
+    if optimize:
+        gmsh.model.mesh.optimize(optimize)
+    return incl
+
+
+def run_peer(inc, order, size):
+    t0 = time.perf_counter()
+    incl = occ_mesh(inc, order, size)
     dt = time.perf_counter() - t0
     n, qmin, bad, a = gmsh_quality(incl)
     return dict(time=dt, cells=n, qmin=qmin, bad=bad, incl=a)
@@ -113,11 +131,8 @@ def main(argv=None):
     gmsh.option.setNumber("General.Terminal", 0)
     with tempfile.TemporaryDirectory() as tmp:
         for n in [int(float(x)) for x in args.sizes.split(",") if x]:
-            f = Path(tmp) / f"rsa_{n}.csv"
-            subprocess.run([sys.executable, "-m", "gdmesh", "generate", "-n", str(n), "--radius", "0.004:0.02",
-                            "--box", f"0,0,{np.sqrt(n / 700):.6g},{np.sqrt(n / 700):.6g}", "--seed", "1",
-                            "-o", str(f)], check=True, cwd=ROOT)
-            files.append(f)
+            side = f"{np.sqrt(n / 700):.6g}"
+            files.append(generate(Path(tmp) / f"rsa_{n}.csv", n, "0.004:0.02", f"0,0,{side},{side}", 1))
         print(f"{'input':<18} {'mesher':<10} {'time s':>8} {'cells':>8} {'min SICN':>10} {'<=0':>6} {'incl err':>9}")
         for f in files:
             inc = read_inclusions(str(f))

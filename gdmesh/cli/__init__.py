@@ -43,9 +43,9 @@ def cli(verbose: int, quiet: int):
 
 
 def _register():
-    from gdmesh.cli import generate, info, mesh, partition
+    from gdmesh.cli import conductivity, generate, info, mesh, partition
 
-    for module in (info, partition, generate, mesh):
+    for module in (info, partition, generate, mesh, conductivity):
         cli.add_command(module.command)
 
 

@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import logging
-import math
 import time
 from pathlib import Path
 
 import click
 import numpy as np
 
-from gdmesh.cli.options import box_option, input_argument, input_format_option, load_inclusions
+from gdmesh.cli.options import (box_option, input_argument, input_format_option, layers_option, load_inclusions,
+                                max_angle_option, order_option, size_option)
 from gdmesh.errors import InputError
 from gdmesh.io.mesh_io import FORMATS, write_mesh
 from gdmesh.mesh import build_mesh
@@ -21,12 +21,6 @@ from gdmesh.partition.build import build_partition
 log = logging.getLogger("gdmesh")
 
 
-def _angle(ctx, param, value):
-    if value is not None and not (math.isfinite(value) and 0 < value < 90):
-        raise click.BadParameter("expected an angle in (0, 90) degrees")
-    return value
-
-
 @click.command("mesh")
 @input_argument
 @click.option("-o", "--output", metavar="OUT.msh", required=True,
@@ -34,18 +28,13 @@ def _angle(ctx, param, value):
                    "'-' writes to stdout with --format.")
 @click.option("--format", "fmt", type=click.Choice(sorted(set(FORMATS.values()))), default=None,
               help="Output format (default: from the suffix).")
-@click.option("--order", type=click.IntRange(1, 3), default=2, show_default=True,
-              help="Polynomial order: 1 triangle/quad, 2 triangle6/quad9, 3 triangle10/quad16.")
-@click.option("--max-angle", type=float, default=None, callback=_angle, metavar="DEG",
-              help="Largest arc of a cell on an inclusion, in degrees (default 30; 22.5 at order 3).")
+@order_option
+@max_angle_option
 @click.option("--cells", type=click.Choice(["mixed", "tri"]), default="mixed", show_default=True,
               help="mixed: curved quadrilaterals in channels, triangles elsewhere; tri: triangles only "
                    "(a single cell type, e.g. for dolfinx's XDMF).")
-@click.option("--size", "size", type=float, default=None, metavar="H",
-              help="Refine until no cell edge is longer than H (more cells along s, layers across "
-                   "channels, rings in the inclusions).")
-@click.option("--layers", type=click.IntRange(1, None), default=1, show_default=True, metavar="K",
-              help="Cells across every channel (and K^2 per triangle); 1 is the minimal mesh.")
+@size_option
+@layers_option
 @click.option("--msh-version", type=click.Choice(["4.1", "2.2"]), default="4.1", show_default=True,
               help="Gmsh file format version.")
 @box_option
@@ -65,8 +54,6 @@ def command(input, output, fmt, order, max_angle, cells, size, layers, msh_versi
     """
     if fmt is None and Path(output).suffix.lower() not in FORMATS:
         raise click.BadParameter(f"use a suffix in {', '.join(FORMATS)}, or --format", param_hint="-o/--output")
-    if size is not None and not (math.isfinite(size) and size > 0):
-        raise click.BadParameter("expected a length > 0", param_hint="--size")
     kind = fmt or FORMATS.get(Path(output).suffix.lower())
     if kind == "xdmf" and order > 2:
         raise click.BadParameter("XDMF stops at order 2 (use .msh or .vtu for order 3)", param_hint="--order")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import math
 
 import click
 
@@ -27,6 +28,31 @@ input_format_option = click.option("--input-format", type=click.Choice(["csv", "
                                    help="Input format (default: from the suffix; stdin: sniffed).")
 box_option = click.option("--box", metavar="X0,Y0,X1,Y1", callback=_box_callback, default=None,
                           help="Box domain (overrides the file's). Without a box: the convex hull.")
+
+
+def _angle(ctx, param, value):
+    if value is not None and not (math.isfinite(value) and 0 < value < 90):
+        raise click.BadParameter("expected an angle in (0, 90) degrees")
+    return value
+
+
+def _length(ctx, param, value):
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise click.BadParameter("expected a length > 0")
+    return value
+
+
+# the mesh's refinement, the same in every subcommand that meshes
+order_option = click.option("--order", type=click.IntRange(1, 3), default=2, show_default=True,
+                            help="Polynomial order: 1 triangle/quad, 2 triangle6/quad9, 3 triangle10/quad16.")
+max_angle_option = click.option("--max-angle", type=float, default=None, callback=_angle, metavar="DEG",
+                                help="Largest arc of a cell on an inclusion, in degrees (default 30; 22.5 at "
+                                     "order 3).")
+size_option = click.option("--size", "size", type=float, default=None, callback=_length, metavar="H",
+                           help="Refine until no cell edge is longer than H (more cells along s, layers across "
+                                "channels, rings in the inclusions).")
+layers_option = click.option("--layers", type=click.IntRange(1, None), default=1, show_default=True, metavar="K",
+                             help="Cells across every channel (and K^2 per triangle); 1 is the minimal mesh.")
 
 
 def output_option(help_text: str, required: bool = True):

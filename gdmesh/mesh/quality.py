@@ -89,13 +89,24 @@ def _monomials(kind, p, x):
     return M, Mu, Mv
 
 
-def shape_derivatives(kind: str, order: int, x: np.ndarray):
-    """d N / d(u, v) of the Lagrange basis at reference points x (k, 2): two (k, n) arrays."""
+def _lagrange(kind: str, order: int, x: np.ndarray):
+    """Values, d/du and d/dv of the Lagrange basis (Gmsh order) at reference points x (k, 2):
+    three (k, n) arrays (the monomials times the inverse Vandermonde matrix of the nodes)."""
     ref, _ = reference_nodes(kind, order)
     V, _, _ = _monomials(kind, order, ref)
     C = np.linalg.inv(V)
-    _, Mu, Mv = _monomials(kind, order, x)
-    return Mu @ C, Mv @ C
+    return tuple(M @ C for M in _monomials(kind, order, np.asarray(x, float)))
+
+
+def shape_functions(kind: str, order: int, x: np.ndarray) -> np.ndarray:
+    """N of the Lagrange basis at reference points x (k, 2): a (k, n) array (rows sum to 1)."""
+    return _lagrange(kind, order, x)[0]
+
+
+def shape_derivatives(kind: str, order: int, x: np.ndarray):
+    """d N / d(u, v) of the Lagrange basis at reference points x (k, 2): two (k, n) arrays."""
+    _, du, dv = _lagrange(kind, order, x)
+    return du, dv
 
 
 def sample_points(kind: str, n: int = 6) -> np.ndarray:
