@@ -43,9 +43,9 @@ def cli(verbose: int, quiet: int):
 
 
 def _register():
-    from gdmesh.cli import generate, info, mesh, partition, plot
+    from gdmesh.cli import conductivity, generate, info, mesh, partition, plot
 
-    for module in (info, partition, generate, mesh, plot):
+    for module in (info, partition, generate, mesh, plot, conductivity):
         cli.add_command(module.command)
 
 
