@@ -37,7 +37,7 @@ def edge_columns(kind: str, order: int):
     return out
 
 
-def _lagrange_1d(order: int, t: np.ndarray):
+def lagrange_1d(order: int, t: np.ndarray):
     """Values and derivatives of the line's Lagrange basis (Gmsh order) at t in [-1, 1]."""
     pts = np.array([-1.0, 1.0] + [-1.0 + 2.0 * j / order for j in range(1, order)])
     V = np.vander(pts, order + 1, increasing=True)
@@ -52,7 +52,7 @@ def cell_areas(nodes: np.ndarray, kind: str, conn: np.ndarray) -> np.ndarray:
     """Signed area of every cell: 1/2 of the integral of x dy - y dx over its edges."""
     p = order_of(kind, conn.shape[1])
     g, w = np.polynomial.legendre.leggauss(p + 2)
-    N, dN = _lagrange_1d(p, g)
+    N, dN = lagrange_1d(p, g)
     area = np.zeros(len(conn))
     for cols in edge_columns(kind, p):
         xy = nodes[conn[:, cols]]  # (m, p+1, 2)
@@ -66,7 +66,7 @@ def edge_lengths(nodes: np.ndarray, kind: str, conn: np.ndarray) -> np.ndarray:
     """(m, edges) curve length of every edge of every cell (Gauss-Legendre on its Lagrange curve)."""
     p = order_of(kind, conn.shape[1])
     g, w = np.polynomial.legendre.leggauss(max(2 * p, 4))
-    _, dN = _lagrange_1d(p, g)
+    _, dN = lagrange_1d(p, g)
     out = []
     for cols in edge_columns(kind, p):
         dx = np.einsum("qk,mkd->mqd", dN, nodes[conn[:, cols]])
@@ -233,7 +233,7 @@ def line_chord_areas(nodes: np.ndarray, lines: np.ndarray) -> np.ndarray:
     counterclockwise boundary, where it adds to the domain): 1/2 of the integral of x dy - y dx over the curve minus the chord's."""
     p = lines.shape[1] - 1
     g, w = np.polynomial.legendre.leggauss(p + 2)
-    N, dN = _lagrange_1d(p, g)
+    N, dN = lagrange_1d(p, g)
     xy = nodes[lines]
     x = np.einsum("qk,mkd->mqd", N, xy)
     dx = np.einsum("qk,mkd->mqd", dN, xy)

@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from gdmesh.geometry.bisector import bisector_point, channel_points
-from gdmesh.mesh.quality import _lagrange_1d, edge_columns, order_of
+from gdmesh.mesh.quality import lagrange_1d, edge_columns, order_of
 
 FIRST_SEGMENTS = 4  # a Voronoi edge is first evaluated at this many segments (enough for most)
 ARC_SEGMENTS = 2  # the same for a channel's arcs
@@ -184,5 +184,5 @@ def mesh_edge_polylines(mesh, n: int = MESH_EDGE_SAMPLES) -> np.ndarray:
     rev = np.concatenate([ids[:, 1::-1], ids[:, :1:-1]], axis=1)
     ids = np.unique(np.where(flip[:, None], rev, ids), axis=0)
     p = ids.shape[1] - 1
-    N, _ = _lagrange_1d(p, np.linspace(-1.0, 1.0, 2 if p == 1 else n))
+    N, _ = lagrange_1d(p, np.linspace(-1.0, 1.0, 2 if p == 1 else n))
     return np.einsum("qk,mkd->mqd", N, mesh.nodes[ids])
