@@ -38,9 +38,9 @@ VTK_TYPE = {("tri", 1): 5, ("quad", 1): 9, ("tri", 2): 69, ("quad", 2): 70, ("tr
 VTK_FROM_GMSH = {("quad", 3): [0, 1, 2, 3, 4, 5, 6, 7, 9, 8, 11, 10, 12, 13, 15, 14]}
 
 
-def _table(*blocks) -> str:
+def _table(*blocks) -> bytes:
     """Rows of arrays side by side as text (integers as integers, floats with 17 digits)."""
-    return table(*blocks).decode("ascii")
+    return table(*blocks)
 
 
 def _fmt_nodes(tags, xy):
@@ -65,6 +65,11 @@ def _rows(first_tag, conn, extra=()):
 
 
 def msh_text(mesh, version: str = "4.1") -> str:
+    return b"".join(msh_parts(mesh, version)).decode("ascii")
+
+
+def msh_parts(mesh, version: str = "4.1"):
+    """The .msh file as a sequence of byte strings (written one by one: no copy of the whole)."""
     if version not in ("4.1", "2.2"):
         raise ValueError("msh version must be 4.1 or 2.2")
     p = mesh.order
@@ -74,26 +79,33 @@ def msh_text(mesh, version: str = "4.1") -> str:
     used2 = sorted({int(x) for b in mesh.blocks for x in np.unique(b.material)})
     groups = [(nm, d, i) for nm, (d, i) in phys if (d == 2 and i in used2) or (d == 1 and len(mesh.lines.get(nm, ())))]
     out = []
-    out.append(f"$MeshFormat\n{version} 0 8\n$EndMeshFormat")
-    out.append("$PhysicalNames\n%d\n%s\n$EndPhysicalNames" % (
+
+    def put(*pieces):  # text and tables, one line each
+        for x in pieces:
+            out.append(x.encode("ascii") if isinstance(x, str) else x)
+            out.append(b"\n")
+
+    put(f"$MeshFormat\n{version} 0 8\n$EndMeshFormat")
+    put("$PhysicalNames\n%d\n%s\n$EndPhysicalNames" % (
         len(groups), "\n".join(f'{d} {i} "{nm}"' for nm, d, i in groups)))
     cells = _cells_2d(mesh)
     sides = [(nm, i, mesh.lines[nm]) for nm, d, i in groups if d == 1]
     n2 = sum(len(c[2]) for c in cells)
     n_el = n2 + sum(len(s[2]) for s in sides)
     if version == "2.2":
-        out.append(f"$Nodes\n{n}\n{_fmt_nodes(np.arange(1, n + 1), nodes)}\n$EndNodes")
-        rows = []
+        put(f"$Nodes\n{n}", _fmt_nodes(np.arange(1, n + 1), nodes), "$EndNodes", f"$Elements\n{n_el}")
         tag = 1
         for pid, kind, conn, *_ in cells:
             t = GMSH_TYPE[(kind, p)]
-            rows.append(_rows(tag, conn, (t, 2, pid, pid)))
+            if len(conn):
+                put(_rows(tag, conn, (t, 2, pid, pid)))
             tag += len(conn)
         for nm, pid, conn in sides:
             t = LINE_TYPE[p]
-            rows.append(_rows(tag, conn, (t, 2, pid, pid)))
+            if len(conn):
+                put(_rows(tag, conn, (t, 2, pid, pid)))
             tag += len(conn)
-        out.append(f"$Elements\n{n_el}\n" + "\n".join(r for r in rows if r) + "\n$EndElements")
+        put("$EndElements")
     else:
         # entities: one surface per 2D physical group, one curve per side
         ent = [f"0 {len(sides)} {len(used2)} 0"]
@@ -105,27 +117,27 @@ def msh_text(mesh, version: str = "4.1") -> str:
         for k, pid in enumerate(used2):
             surf_tag[pid] = k + 1
             ent.append(f"{k + 1} {lo[0]!r} {lo[1]!r} 0 {hi[0]!r} {hi[1]!r} 0 1 {pid} 0")
-        out.append("$Entities\n" + "\n".join(ent) + "\n$EndEntities")
+        put("$Entities\n" + "\n".join(ent) + "\n$EndEntities")
         first = surf_tag[used2[0]] if used2 else 1
-        out.append(f"$Nodes\n1 {n} 1 {n}\n2 {first} 0 {n}\n" + _table(np.arange(1, n + 1)) + "\n" +
-                   _table(nodes, np.zeros(n)) + "\n$EndNodes")
-        blocks = []
+        put(f"$Nodes\n1 {n} 1 {n}\n2 {first} 0 {n}", _table(np.arange(1, n + 1)), _table(nodes, np.zeros(n)),
+            "$EndNodes")
+        put(f"$Elements\n{len(cells) + len(sides)} {n_el} 1 {n_el}")
         tag = 1
         for pid, kind, conn, *_ in cells:
-            blocks.append(f"2 {surf_tag[pid]} {GMSH_TYPE[(kind, p)]} {len(conn)}\n" + _rows(tag, conn))
+            put(f"2 {surf_tag[pid]} {GMSH_TYPE[(kind, p)]} {len(conn)}", _rows(tag, conn))
             tag += len(conn)
         for k, (nm, pid, conn) in enumerate(sides):
-            blocks.append(f"1 {k + 1} {LINE_TYPE[p]} {len(conn)}\n" + _rows(tag, conn))
+            put(f"1 {k + 1} {LINE_TYPE[p]} {len(conn)}", _rows(tag, conn))
             tag += len(conn)
-        out.append(f"$Elements\n{len(blocks)} {n_el} 1 {n_el}\n" + "\n".join(blocks) + "\n$EndElements")
+        put("$EndElements")
     for name in CELL_DATA if version == "4.1" else ():
         k = CELL_DATA.index(name)
         vals = [c[3 + k] for c in cells] + \
             [np.full(len(conn), pid if name == "material" else -1) for _, pid, conn in sides]
         vals = np.concatenate(vals) if vals else np.zeros(0, int)
-        body = _table(np.arange(1, len(vals) + 1), vals.astype(np.int64))
-        out.append(f'$ElementData\n1\n"{name}"\n1\n0.0\n3\n0\n1\n{len(vals)}\n{body}\n$EndElementData')
-    return "\n".join(out) + "\n"
+        put(f'$ElementData\n1\n"{name}"\n1\n0.0\n3\n0\n1\n{len(vals)}',
+            _table(np.arange(1, len(vals) + 1), vals.astype(np.int64)), "$EndElementData")
+    return out
 
 
 def _vtk_conn(kind, order, conn):
@@ -144,7 +156,7 @@ def vtu_text(mesh) -> str:
 
     def arr(typ, name, values, comps=None):
         attr = f' NumberOfComponents="{comps}"' if comps else ""
-        body = _table(np.asarray(values, np.float64 if typ.startswith("Float") else np.int64))
+        body = _table(np.asarray(values, np.float64 if typ.startswith("Float") else np.int64)).decode("ascii")
         return f'<DataArray type="{typ}" Name="{name}"{attr} format="ascii">\n{body}\n</DataArray>'
 
     pts = np.concatenate([mesh.nodes, np.zeros((n, 1))], axis=1)
@@ -227,9 +239,10 @@ def write_mesh(mesh, path: str, fmt: str | None = None, msh_version: str = "4.1"
         if fmt is None:
             raise ValueError(f"unknown mesh format for {path!r} (use {', '.join(FORMATS)})")
     if fmt == "msh":
-        text = msh_text(mesh, msh_version)
+        parts = msh_parts(mesh, msh_version)
         with atomic_output(path, binary=True) as f:
-            f.write(text.encode("ascii"))
+            for x in parts:
+                f.write(x)
     elif fmt == "xdmf":
         if path == "-":
             raise ValueError("XDMF needs a file name (it writes OUT.xdmf and OUT.h5)")
