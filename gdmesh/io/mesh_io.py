@@ -146,7 +146,12 @@ def _vtk_conn(kind, order, conn):
 
 
 def vtu_text(mesh) -> str:
-    """VTK XML unstructured grid (ASCII) of the 2D cells, VTK Lagrange cells in VTK node order."""
+    return b"".join(vtu_parts(mesh)).decode("ascii")
+
+
+def vtu_parts(mesh):
+    """VTK XML unstructured grid (ASCII) of the 2D cells, VTK Lagrange cells in VTK node order,
+    as a sequence of byte strings."""
     p = mesh.order
     conns = [_vtk_conn(b.kind, p, b.conn) for b in mesh.blocks]
     types = np.concatenate([np.full(len(b.conn), VTK_TYPE[(b.kind, p)]) for b in mesh.blocks])
@@ -156,22 +161,25 @@ def vtu_text(mesh) -> str:
 
     def arr(typ, name, values, comps=None):
         attr = f' NumberOfComponents="{comps}"' if comps else ""
-        body = _table(np.asarray(values, np.float64 if typ.startswith("Float") else np.int64)).decode("ascii")
-        return f'<DataArray type="{typ}" Name="{name}"{attr} format="ascii">\n{body}\n</DataArray>'
+        body = _table(np.asarray(values, np.float64 if typ.startswith("Float") else np.int64))
+        return [f'<DataArray type="{typ}" Name="{name}"{attr} format="ascii">'.encode(), body, b"</DataArray>"]
 
     pts = np.concatenate([mesh.nodes, np.zeros((n, 1))], axis=1)
-    data = "\n".join(arr("Int32", name, np.concatenate([getattr(b, name) for b in mesh.blocks]).astype(np.int64))
-                     for name in CELL_DATA)
-    return "\n".join([
+    lines = [
         '<?xml version="1.0"?>',
         '<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian" header_type="UInt64">',
         "<UnstructuredGrid>",
         f'<Piece NumberOfPoints="{n}" NumberOfCells="{m}">',
-        "<Points>", arr("Float64", "Points", pts, 3), "</Points>",
-        "<Cells>", arr("Int64", "connectivity", flat.reshape(-1, 1)), arr("Int64", "offsets", offsets),
-        arr("UInt8", "types", types), "</Cells>",
-        "<CellData>", data, "</CellData>",
-        "</Piece>", "</UnstructuredGrid>", "</VTKFile>", ""])
+        "<Points>", *arr("Float64", "Points", pts, 3), "</Points>",
+        "<Cells>", *arr("Int64", "connectivity", flat.reshape(-1, 1)), *arr("Int64", "offsets", offsets),
+        *arr("UInt8", "types", types), "</Cells>", "<CellData>"]
+    for name in CELL_DATA:
+        lines += arr("Int32", name, np.concatenate([getattr(b, name) for b in mesh.blocks]).astype(np.int64))
+    lines += ["</CellData>", "</Piece>", "</UnstructuredGrid>", "</VTKFile>"]
+    out = []
+    for x in lines:
+        out += [x.encode("ascii") if isinstance(x, str) else x, b"\n"]
+    return out
 
 
 # XDMF topology names of single-type grids: one grid of one cell type, which
@@ -248,7 +256,9 @@ def write_mesh(mesh, path: str, fmt: str | None = None, msh_version: str = "4.1"
             raise ValueError("XDMF needs a file name (it writes OUT.xdmf and OUT.h5)")
         write_xdmf(mesh, path)
     elif fmt == "vtu":
+        parts = vtu_parts(mesh)
         with atomic_output(path, binary=True) as f:
-            f.write(vtu_text(mesh).encode("ascii"))
+            for x in parts:
+                f.write(x)
     else:
         raise ValueError(f"unknown mesh format {fmt!r}")
