@@ -38,13 +38,8 @@ VTK_TYPE = {("tri", 1): 5, ("quad", 1): 9, ("tri", 2): 69, ("quad", 2): 70, ("tr
 VTK_FROM_GMSH = {("quad", 3): [0, 1, 2, 3, 4, 5, 6, 7, 9, 8, 11, 10, 12, 13, 15, 14]}
 
 
-def _table(*blocks) -> bytes:
-    """Rows of arrays side by side as text (integers as integers, floats with 17 digits)."""
-    return table(*blocks)
-
-
 def _fmt_nodes(tags, xy):
-    return _table(tags, xy, np.zeros(len(xy)))
+    return table(tags, xy, np.zeros(len(xy)))
 
 
 def _cells_2d(mesh):
@@ -61,7 +56,7 @@ def _cells_2d(mesh):
 def _rows(first_tag, conn, extra=()):
     tags = np.arange(first_tag, first_tag + len(conn))
     cols = [tags[:, None]] + [np.full((len(conn), 1), x) for x in extra] + [conn + 1]
-    return _table(np.concatenate(cols, axis=1).astype(np.int64))
+    return table(np.concatenate(cols, axis=1).astype(np.int64))
 
 
 def msh_text(mesh, version: str = "4.1") -> str:
@@ -119,7 +114,7 @@ def msh_parts(mesh, version: str = "4.1"):
             ent.append(f"{k + 1} {lo[0]!r} {lo[1]!r} 0 {hi[0]!r} {hi[1]!r} 0 1 {pid} 0")
         put("$Entities\n" + "\n".join(ent) + "\n$EndEntities")
         first = surf_tag[used2[0]] if used2 else 1
-        put(f"$Nodes\n1 {n} 1 {n}\n2 {first} 0 {n}", _table(np.arange(1, n + 1)), _table(nodes, np.zeros(n)),
+        put(f"$Nodes\n1 {n} 1 {n}\n2 {first} 0 {n}", table(np.arange(1, n + 1)), table(nodes, np.zeros(n)),
             "$EndNodes")
         put(f"$Elements\n{len(cells) + len(sides)} {n_el} 1 {n_el}")
         tag = 1
@@ -136,7 +131,7 @@ def msh_parts(mesh, version: str = "4.1"):
             [np.full(len(conn), pid if name == "material" else -1) for _, pid, conn in sides]
         vals = np.concatenate(vals) if vals else np.zeros(0, int)
         put(f'$ElementData\n1\n"{name}"\n1\n0.0\n3\n0\n1\n{len(vals)}',
-            _table(np.arange(1, len(vals) + 1), vals.astype(np.int64)), "$EndElementData")
+            table(np.arange(1, len(vals) + 1), vals.astype(np.int64)), "$EndElementData")
     return out
 
 
@@ -161,7 +156,7 @@ def vtu_parts(mesh):
 
     def arr(typ, name, values, comps=None):
         attr = f' NumberOfComponents="{comps}"' if comps else ""
-        body = _table(np.asarray(values, np.float64 if typ.startswith("Float") else np.int64))
+        body = table(np.asarray(values, np.float64 if typ.startswith("Float") else np.int64))
         return [f'<DataArray type="{typ}" Name="{name}"{attr} format="ascii">'.encode(), body, b"</DataArray>"]
 
     pts = np.concatenate([mesh.nodes, np.zeros((n, 1))], axis=1)
