@@ -900,3 +900,117 @@ def test_checks_detect_corruption(what):
     with pytest.raises(AssertionError):
         check_structure(q, c, r, box)
         match_oracle(q, c, r, box)
+
+
+# --------------------------------------------------------------------------
+# The fast completeness test (vertex circles) and its fallback to the exact one
+# --------------------------------------------------------------------------
+
+def _bench_lattice(n, seed):
+    """benchmarks/make_discs.py's jittered lattice (hull mode on it has cells reaching 1e4 spacings out)."""
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
+    import make_discs
+
+    xyr, box = make_discs.make_discs(n, seed=seed)
+    return xyr[:, :2].copy(), xyr[:, 2].copy(), Box(*box)
+
+
+def _same_partition(p, q):
+    """The same combinatorics exactly, the same geometry to round-off (a vertex is the mean
+    of its discs' walks, whose candidate lists differ)."""
+    for f in dataclasses.fields(p):
+        a, b = getattr(p, f.name), getattr(q, f.name)
+        if f.name in ("sites", "certificate"):
+            continue
+        if a.dtype.kind == "f":
+            assert np.allclose(a, b, rtol=0, atol=1e-12 * p.sites.scale), f.name
+        else:
+            assert np.array_equal(a, b), f.name
+
+
+@pytest.mark.parametrize("n,seed,mode", [(2500, 0, "hull"), (2500, 1, "hull"), (900, 2, "box")])
+def test_fast_completeness_gives_the_exact_partition(monkeypatch, n, seed, mode):
+    """The fast rounds (a cell is complete when no site reaches into its vertices' circles)
+    settle without the exact round on the benchmark's lattice in hull mode, and give the
+    partition of the exact rounds, array for array."""
+    import gdmesh.partition.build as B
+
+    c, r, box = _bench_lattice(n, seed)
+    box = box if mode == "box" else None
+    exact = B._build(c, r, box, True, fast=False)
+
+    def no_ball_round(*a, **k):
+        raise AssertionError("the fast rounds fell back on the exact ball round")
+
+    with monkeypatch.context() as mp:
+        mp.setattr(B, "_ball_groups", no_ball_round)
+        fast = B._build(c, r, box, True, fast=True)
+    _same_partition(fast, exact)
+    check_structure(fast, c, r, box)
+
+
+def test_fast_result_refused_by_its_certificate_is_redone_exactly(monkeypatch):
+    """build_partition: when the fast rounds' result fails (certificate or walks), the exact
+    rounds give the answer."""
+    import gdmesh.partition.build as B
+
+    c, r, _ = _bench_lattice(400, 3)
+    exact = B._build(c, r, None, True, fast=False)
+    real, calls = B._build, []
+
+    def failing_fast(*a, fast):
+        calls.append(fast)
+        if fast:
+            raise B.CertificateError("the partition failed its certificate: (test)")
+        return real(*a, fast=fast)
+
+    monkeypatch.setattr(B, "_build", failing_fast)
+    _same_partition(build_partition(c, r, None), exact)
+    assert calls == [True, False]
+
+
+@pytest.mark.parametrize("mode", ["hull", "box"])
+def test_without_the_circle_test_the_consistency_rounds_still_settle_exactly(monkeypatch, mode):
+    """The layer under the fast test: with 3 candidates per disc and every unsure cell taken as
+    complete (no circle test at all), the walks' mutual confirmation still brings every cell
+    to the exact partition (or the certificate would refuse it)."""
+    import gdmesh.partition.build as B
+
+    c, r, box = _bench_lattice(2500, 0)
+    box = box if mode == "box" else None
+    exact = B._build(c, r, box, True, fast=False)
+    rounds = B._walk_rounds
+    monkeypatch.setattr(B, "_walk_rounds", lambda sites, hull, fast=False: rounds(
+        sites, hull, tiers=(3,), fast=fast, circle_rounds=1))
+    monkeypatch.setattr(B, "_circle_violators", lambda *a: {})
+    _same_partition(B._build(c, r, box, True, fast=True), exact)
+
+
+@pytest.mark.parametrize("mode", ["hull", "box"])
+def test_circle_violators_match_brute_force(mode):
+    """_circle_violators against every site: walks with only 3 candidates find vertices whose
+    circles other discs (and box sides) reach into; each disc gets exactly those sites."""
+    import gdmesh.partition.build as B
+    from gdmesh.geometry.sites import Sites
+    from gdmesh.partition.walk import walk
+
+    rng = np.random.default_rng(7)
+    c, r = jittered_lattice(rng, 12)
+    box = Box(0.0, 0.0, 1.0, 1.0) if mode == "box" else None
+    sites = Sites.build(c, r, box)
+    n = len(r)
+    tree = cKDTree(c)
+    _, idx = tree.query(c, 4)
+    cand = idx[:, 1:]
+    if box is not None:
+        cand = np.concatenate([cand, np.tile(n + np.arange(4), (n, 1))], axis=1)
+    res = walk(sites, np.arange(n), cand, hull_mode=box is None)
+    got = B._circle_violators(tree, sites, res, np.arange(n))
+    want = {}
+    for (i, j, k), x, t in zip(res.vertex_sites, res.vertex_x, res.vertex_t):
+        gaps = [(m, site_distance(x, m, c, r, box)) for m in range(sites.n_sites)]
+        inside = {m for m, g in gaps if g < t - 1e-9 * t - 1e-12 * sites.scale and m not in (i, j, k)}
+        if inside:
+            want.setdefault(int(i), set()).update(inside)
+    assert got == want
+    assert len(want) > 10  # the 3-candidate walks are wrong often enough for this to mean something

@@ -8,8 +8,10 @@ every site that could still reach it was a candidate: a site m borders cell i
 only if gap(i, m) <= 2 t at some point of i's boundary, and t along a cell
 boundary is largest at its vertices, so "all sites with gap < 2 max t" is
 enough. Discs whose candidate list may have missed such a site, whose vertices
-their neighbours did not find, or whose walk did not close are walked again
-with the exact neighbourhood. The certificate then checks the result globally.
+their neighbours did not find, or whose walk did not close are walked again:
+first with the sites that reach into their vertices' circles (fast; see
+_walk_rounds), at last with the exact neighbourhood. The certificate then
+checks the result globally, and a fast result it refuses is redone exactly.
 """
 
 from __future__ import annotations
@@ -37,13 +39,26 @@ def build_partition(centres, radii, box=None, check: bool = True) -> Partition:
 
     The work runs on the discs in a space-filling-curve order (neighbours close
     in memory, as CGAL's spatial sort does); the result refers to the input order.
+    First with the fast completeness test for far-reaching cells (their vertices'
+    circles, see _walk_rounds); if that result fails its certificate, again with
+    the exact one (every disc within twice a cell's reach).
     """
+    if not check:
+        return _build(centres, radii, box, check, fast=False)
+    try:
+        return _build(centres, radii, box, check, fast=True)
+    except CertificateError as exc:
+        log.debug("partition: %s; again with the exact completeness test", exc)
+        return _build(centres, radii, box, check, fast=False)
+
+
+def _build(centres, radii, box, check, fast) -> Partition:
     centres, radii = np.asarray(centres, float).reshape(-1, 2), np.asarray(radii, float).reshape(-1)
     order = spatial_order(centres)
     sites = Sites.build(centres[order], radii[order], box)
     label = np.concatenate([order, len(radii) + np.arange(len(sites.offsets))])  # internal -> input site
     hull = None if box is not None else disc_hull(sites.centres, sites.radii)
-    events = vertex_events(sites, hull)
+    events = vertex_events(sites, hull, fast)
     tri = assemble_triangles(sites, events, label)
     ch = assemble_channels(sites, tri, hull, events, label)
     consistent = ch.pop("consistent")
@@ -168,10 +183,21 @@ def _ball_groups(tree, sites, discs, reach, extra, budget=1 << 22):
     return groups
 
 
-def _walk_rounds(sites, hull, tiers=(10, 32, 128)):
+def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=12):
     """Walk every cell, then walk again (with more candidates) the cells that
     cannot yet be shown complete or that disagree with their neighbours.
-    The last round takes, for each cell left, every disc within twice its reach."""
+    The last round takes, for each cell left, every disc within twice its reach.
+
+    ``fast``: before that, a cell that the nearest discs cannot show complete is
+    taken as complete when no site reaches into the circle of any of its
+    vertices (and walked again with those that do). A site bordering the true
+    cell at x meets the circle C(x), and C(x) lies in C(y) for y farther out on
+    the same ray, so it meets a circle of the walked boundary; but between two
+    vertices it may reach an edge's interior only (Karavelas and Yvinec's
+    interior conflict), so this is not a proof: the certificate decides, and
+    build_partition falls back to the exact rounds. On lattices in hull mode
+    the exact round takes every disc for cells whose vertices are 1e4 spacings
+    out; the circles of those vertices meet the data in a thin strip only."""
     n = sites.n_discs
     tree = cKDTree(sites.centres)
     if hull is None:
@@ -182,7 +208,8 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128)):
     res = None
     required: dict = {}
     reach_all = np.zeros(n)
-    rounds = list(tiers) + [None] * 4
+    violators: dict = {}  # disc -> sites that reach into its vertices' circles (kept as candidates)
+    rounds = list(tiers) + [tiers[-1]] * (circle_rounds if fast else 0) + [None] * 4
     for round_, tier in enumerate(rounds):
         if tier is None:
             groups, bound = _ball_groups(tree, sites, todo, reach_all[todo], extra), np.full(len(todo), np.inf)
@@ -207,6 +234,12 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128)):
         reach = reach[todo]
         # complete: no site left out can come within twice the largest vertex circle
         unsure = bound < 2 * reach * (1 + 1e-9) + 1e-12 * sites.scale
+        if fast and tier is not None and round_ >= len(tiers) - 1 and unsure.any():
+            # (hull cells too: their far vertices are where the walks disagree most)
+            found = _circle_violators(tree, sites, new, todo[unsure])
+            for d, vs in found.items():
+                violators.setdefault(d, set()).update(vs)
+            unsure[unsure] = np.isin(todo[unsure], list(found))  # no site reaches in: taken as complete
         if hull is not None:  # unbounded cells rest on the hull neighbours and the certificate
             unsure &= np.isin(todo, hull.sites, invert=True)
         again = np.zeros(n, bool)
@@ -214,6 +247,10 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128)):
         again[new.failed_discs] = True
         required = _unconfirmed(sites, res, hull)
         again[list(required)] = True
+        log.debug("partition: round %d: %d unsure, %d failed, %d unconfirmed", round_, int(unsure.sum()),
+                  len(new.failed_discs), len(required))
+        for d, vs in violators.items():
+            required.setdefault(d, set()).update(vs)
         if not again.any():
             return res
         if round_ == len(rounds) - 1:
@@ -225,6 +262,29 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128)):
     raise CertificateError("the boundary walks did not settle (inconsistent vertices remain)")
 
 
+def _circle_violators(tree, sites, res, cells) -> dict:
+    """Disc -> the sites (not its vertex's own) that reach into the circle of one of the
+    vertices the walk found for it, for the discs ``cells``."""
+    n = sites.n_discs
+    sel = np.flatnonzero(np.isin(res.vertex_sites[:, 0], cells))
+    v, t, trip = res.vertex_x[sel], res.vertex_t[sel], res.vertex_sites[sel]
+    tol = 1e-9 * t + 1e-12 * sites.scale
+    out: dict = {}
+    near = tree.query_ball_point(v, t + sites.radii.max(), workers=-1)
+    for k, members in enumerate(near):
+        m = np.asarray(members, np.int64)
+        m = m[np.linalg.norm(sites.centres[m] - v[k], axis=1) - sites.radii[m] < t[k] - tol[k]]
+        m = m[~np.isin(m, trip[k])]
+        if len(m):
+            out.setdefault(int(trip[k, 0]), set()).update(m.tolist())
+    if len(sites.offsets):
+        walls = v @ sites.normals.T - sites.offsets  # (V, 4) distance of each centre to each side
+        for k, w in zip(*np.nonzero(walls < (t - tol)[:, None])):
+            if n + w not in trip[k]:
+                out.setdefault(int(trip[k, 0]), set()).add(int(n + w))
+    return out
+
+
 def _pad(lists, width=None):
     width = width or max((len(x) for x in lists), default=0)
     out = np.full((len(lists), width), -1)
@@ -233,11 +293,11 @@ def _pad(lists, width=None):
     return out
 
 
-def vertex_events(sites, hull) -> WalkResult:
+def vertex_events(sites, hull, fast=False) -> WalkResult:
     if sites.n_discs == 1 and hull is not None:
         return WalkResult(np.zeros((0, 3), np.int64), np.zeros((0, 2)), np.zeros(0), np.zeros(0, bool), np.zeros((0, 2), np.int64),
                           np.zeros(0), np.zeros(0, np.int8), np.zeros(0, np.int64))
-    return _walk_rounds(sites, hull)
+    return _walk_rounds(sites, hull, fast=fast)
 
 
 def _replace(res, new, redo):
