@@ -1014,3 +1014,25 @@ def test_circle_violators_match_brute_force(mode):
             want.setdefault(int(i), set()).update(inside)
     assert got == want
     assert len(want) > 10  # the 3-candidate walks are wrong often enough for this to mean something
+
+
+def test_circle_rounds_that_cycle_go_on_to_the_exact_round(monkeypatch):
+    """A cell the circle test never lets go (here: it always reports a site in its circles)
+    sends the walks to the exact round after three rounds without progress, not after all
+    of them; the result is the exact partition."""
+    import gdmesh.partition.build as B
+
+    c, r, _ = _bench_lattice(400, 4)
+    exact = B._build(c, r, None, True, fast=False)
+    calls = []
+
+    def always_one(tree, sites, res, cells):
+        calls.append(len(cells))
+        return {int(cells[0]): {int((cells[0] + 7) % sites.n_discs)}}
+
+    monkeypatch.setattr(B, "_circle_violators", always_one)
+    rounds = B._walk_rounds
+    monkeypatch.setattr(B, "_walk_rounds", lambda sites, hull, fast=False: rounds(
+        sites, hull, tiers=(3,), fast=fast, circle_rounds=30))
+    _same_partition(B._build(c, r, None, True, fast=True), exact)
+    assert 3 <= len(calls) <= 15  # of 1 + 30 possible

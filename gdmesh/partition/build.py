@@ -177,13 +177,13 @@ def _ball_groups(tree, sites, discs, reach, extra, budget=1 << 22):
             stop += 1
         rows = order[start:stop]
         near = tree.query_ball_point(sites.centres[discs[rows]], radius[rows])  # one group at a time: memory
-        lists = [np.setdiff1d(np.asarray(nb, np.int64), [d]) for nb, d in zip(near, discs[rows])]
+        lists = [nb[nb != d] for nb, d in ((np.asarray(nb, np.int64), d) for nb, d in zip(near, discs[rows]))]
         groups.append((rows, np.concatenate([_pad(lists), extra[discs[rows]]], axis=1)))
         start = stop
     return groups
 
 
-def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=12):
+def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30):
     """Walk every cell, then walk again (with more candidates) the cells that
     cannot yet be shown complete or that disagree with their neighbours.
     The last round takes, for each cell left, every disc within twice its reach.
@@ -210,7 +210,12 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=12)
     reach_all = np.zeros(n)
     violators: dict = {}  # disc -> sites that reach into its vertices' circles (kept as candidates)
     rounds = list(tiers) + [tiers[-1]] * (circle_rounds if fast else 0) + [None] * 4
-    for round_, tier in enumerate(rounds):
+    first_exact = rounds.index(None)
+    best, stalled = np.inf, 0  # circle rounds that left no fewer cells to redo than the best yet
+    round_ = -1
+    while round_ + 1 < len(rounds):
+        round_ += 1
+        tier = rounds[round_]
         if tier is None:
             groups, bound = _ball_groups(tree, sites, todo, reach_all[todo], extra), np.full(len(todo), np.inf)
         else:
@@ -245,7 +250,7 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=12)
         again = np.zeros(n, bool)
         again[todo[unsure]] = True
         again[new.failed_discs] = True
-        required = _unconfirmed(sites, res, hull)
+        required = _unconfirmed(sites, res, hull, focus=None if round_ == 0 else todo)
         again[list(required)] = True
         log.debug("partition: round %d: %d unsure, %d failed, %d unconfirmed", round_, int(unsure.sum()),
                   len(new.failed_discs), len(required))
@@ -256,6 +261,13 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=12)
         if round_ == len(rounds) - 1:
             break
         todo = np.flatnonzero(again)
+        if len(tiers) <= round_ < first_exact:
+            # the circle rounds can cycle where far vertices are computed differently by
+            # their discs (near-collinear hull sides): the exact rounds settle those
+            stalled = stalled + 1 if len(todo) >= best else 0
+            best = min(best, len(todo))
+            if stalled >= 3:
+                round_ = first_exact - 1
         nxt = rounds[round_ + 1]
         log.debug("partition: %d cells walked again with %s", len(todo),
                   f"their {nxt} nearest discs" if nxt else "every disc within twice their reach")
@@ -329,13 +341,30 @@ def _sorted_counts(sorted_x):
     return sorted_x[start], np.diff(np.r_[start, len(sorted_x)])
 
 
-def _unconfirmed(sites, res, hull) -> dict:
-    """Discs whose vertices (or hull edges) their neighbours do not confirm: disc -> sites to add."""
+def _unconfirmed(sites, res, hull, focus=None) -> dict:
+    """Discs whose vertices (or hull edges) their neighbours do not confirm: disc -> sites to add.
+
+    ``focus``: only the vertices with one of these discs (those walked again since the last
+    call, which include every disc of a vertex then unconfirmed; the others' rows did not
+    change), the focus grown along co-circular vertices (a polygon is judged whole)."""
     n, v = sites.n_discs, sites.n_sites
-    tri = canonical_triples(res.vertex_sites)
+    vs, vx, vtie = res.vertex_sites, res.vertex_x, res.vertex_tie
+    if focus is not None:
+        mark = np.zeros(v, bool)
+        mark[focus] = True
+        ties = vs[vtie]
+        while True:
+            grow = ties[mark[ties].any(axis=1)].reshape(-1)
+            grow = grow[~mark[grow]]
+            if not len(grow):
+                break
+            mark[grow] = True
+        rows = mark[vs].any(axis=1)
+        vs, vx, vtie = vs[rows], vx[rows], vtie[rows]
+    tri = canonical_triples(vs)
     codes = triple_codes(tri, v)
     # which corner of the canonical triple found it; each disc corner must find it once
-    finder = res.vertex_sites[:, 0]
+    finder = vs[:, 0]
     corner = np.argmax(tri == finder[:, None], axis=1)
     found = _sorted_unique(codes * 3 + corner)
     keys, counts = _sorted_counts(found // 3)
@@ -343,12 +372,12 @@ def _unconfirmed(sites, res, hull) -> dict:
     expected = (key_sites < n).sum(axis=1)
     need: dict = {}
     short = counts < expected
-    tie_keys = np.unique(codes[res.vertex_tie])
+    tie_keys = np.unique(codes[vtie])
     if len(tie_keys):
         # co-circular sites: the discs find different triples at one point; it is
         # confirmed when every disc of the polygon found some triple there
         at = np.isin(codes, tie_keys)
-        ok_keys = _confirmed_polygons(sites, tri[at], res.vertex_x[at], finder[at], codes[at])
+        ok_keys = _confirmed_polygons(sites, tri[at], vx[at], finder[at], codes[at])
         short &= ~np.isin(keys, ok_keys)
     # a vertex not found by all its discs is wrong or missed: walk all of them again
     for kidx in np.flatnonzero(short):
