@@ -278,3 +278,36 @@ def test_python_dash_m(tmp_path):
     done = sh(sys.executable, "-m", "gdmesh", "info", "-", input=path.read_bytes())
     assert done.returncode == 2 and done.stdout == b""
     assert done.stderr.decode() == "gdmesh: error: <stdin>:3:20: invalid JSON: Expecting ',' delimiter\n"
+
+
+@pytest.mark.parametrize("args", [
+    ["partition", SAMPLES / "fig4_bimodal.json"],
+    ["mesh", SAMPLES / "fig4_bimodal.json"],
+    ["plot", SAMPLES / "fig4_bimodal.json"],
+    ["generate", "-n", "5", "--radius", "0.01:0.02", "--box", "0,0,1,1", "--seed", "1"],
+])
+def test_output_in_a_missing_directory_is_refused_before_the_work(tmp_path, args, monkeypatch):
+    """-o into a directory that does not exist: exit 2, one line naming it, no traceback, and
+    the input is not even partitioned (the check comes before the work)."""
+    import gdmesh.cli.generate as G
+    import gdmesh.partition.build as B
+
+    worked = lambda *a, **k: pytest.fail("worked before refusing")  # noqa: E731
+    monkeypatch.setattr(B, "_build", worked)
+    monkeypatch.setattr(G, "generate", worked)
+    suffix = {"partition": ".npz", "mesh": ".msh", "plot": ".png", "generate": ".csv"}[args[0]]
+    target = tmp_path / "missing" / ("out" + suffix)
+    r = run(*args, "-o", target)
+    assert r.exit_code == 2, r.output
+    assert "does not exist" in r.stderr and "Traceback" not in r.stderr and r.stdout == ""
+    assert not (tmp_path / "missing").exists()
+
+
+def test_atomic_output_into_a_missing_directory_is_an_input_error(tmp_path):
+    from gdmesh.errors import InputError
+    from gdmesh.io.atomic import atomic_output
+
+    with pytest.raises(InputError, match="cannot write"):
+        with atomic_output(str(tmp_path / "missing" / "x.csv")) as f:
+            f.write(b"never")
+    assert list(tmp_path.iterdir()) == []

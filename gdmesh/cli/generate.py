@@ -133,8 +133,6 @@ def command(count, fraction, radius, distribution, gap, margin, box, seed, metho
     if output != "-" and suffix not in (".csv", ".json"):
         raise click.BadParameter(f"the output must end in .csv or .json (or be '-'), got {output!r}",
                                  param_hint="'-o' / '--output'")
-    if output != "-" and not Path(output).resolve().parent.is_dir():  # fail before the work, not after
-        raise click.BadParameter(f"the directory of {output!r} does not exist", param_hint="'-o' / '--output'")
     try:
         dist = parse_distribution(distribution, *radius)
     except InputError as exc:
@@ -147,10 +145,7 @@ def command(count, fraction, radius, distribution, gap, margin, box, seed, metho
     finally:
         if progress is not None:
             progress.close()
-    try:
-        write_inclusions(inc, output)
-    except OSError as exc:
-        raise InputError(f"{output}: cannot write ({exc.strerror or exc})") from None
+    write_inclusions(inc, output)
     if log.isEnabledFor(logging.WARNING):  # the summary is the point of the run: shown unless -q
         target = f" (target {fraction:g})" if fraction is not None else ""
         click.echo(f"gdmesh: {len(inc)} discs, area fraction {achieved_fraction(inc):.6f}{target}, "

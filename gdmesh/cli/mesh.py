@@ -10,7 +10,7 @@ import click
 import numpy as np
 
 from gdmesh.cli.options import (box_option, input_argument, input_format_option, layers_option, load_inclusions,
-                                max_angle_option, order_option, require_domain, size_option)
+                                max_angle_option, order_option, output_callback, require_domain, size_option)
 from gdmesh.io.mesh_io import FORMATS, write_mesh
 from gdmesh.mesh import build_mesh
 from gdmesh.mesh.build import default_max_angle
@@ -22,7 +22,7 @@ log = logging.getLogger("gdmesh")
 
 @click.command("mesh")
 @input_argument
-@click.option("-o", "--output", metavar="OUT.msh", required=True,
+@click.option("-o", "--output", metavar="OUT.msh", callback=output_callback, required=True,
               help="Output mesh: .msh (Gmsh), .vtu (VTK), .xdmf (+ .h5, order <= 2); "
                    "'-' writes to stdout with --format.")
 @click.option("--format", "fmt", type=click.Choice(sorted(set(FORMATS.values()))), default=None,

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import logging
 import math
+import os
+from pathlib import Path
 
 import click
 
@@ -55,8 +57,20 @@ layers_option = click.option("--layers", type=click.IntRange(1, None), default=1
                              help="Cells across every channel (and K^2 per triangle); 1 is the minimal mesh.")
 
 
+def output_callback(ctx, param, value):
+    """Refuse an output whose directory is missing or not writable before any work is done."""
+    if value is not None and value != "-":
+        parent = Path(value).resolve().parent
+        if not parent.is_dir():
+            raise click.BadParameter(f"the directory of {value!r} does not exist")
+        if not os.access(parent, os.W_OK):
+            raise click.BadParameter(f"the directory of {value!r} is not writable")
+    return value
+
+
 def output_option(help_text: str, required: bool = True):
-    return click.option("-o", "--output", metavar="OUT", required=required, help=help_text + " '-' for stdout.")
+    return click.option("-o", "--output", metavar="OUT", required=required, callback=output_callback,
+                        help=help_text + " '-' for stdout.")
 
 
 def load_inclusions(path: str, box=None, fmt=None):

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import click
 
-from gdmesh.cli.options import box_option, input_argument, input_format_option, load_inclusions
+from gdmesh.cli.options import box_option, input_argument, input_format_option, load_inclusions, output_callback
 from gdmesh.partition.build import build_partition
 from gdmesh.io.partition_io import write_partition
 
@@ -34,7 +34,7 @@ def certificate_text(c: dict) -> str:
 
 @click.command("partition")
 @input_argument
-@click.option("-o", "--output", metavar="OUT", default="-", show_default=True,
+@click.option("-o", "--output", metavar="OUT", callback=output_callback, default="-", show_default=True,
               help="OUT.json or OUT.npz; '-' writes JSON to stdout.")
 @click.option("--format", "fmt", type=click.Choice(["json", "npz"]), default=None,
               help="Output format (default: from the suffix).")

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import click
 
-from gdmesh.cli.options import box_option, input_argument, input_format_option, load_inclusions, require_domain
+from gdmesh.cli.options import (box_option, input_argument, input_format_option, load_inclusions, output_callback,
+                                require_domain)
 from gdmesh.errors import InputError
 from gdmesh.inclusions.readers import parse_box
 from gdmesh.inclusions.validate import validate_box
@@ -45,7 +46,7 @@ def _window(ctx, param, value):
 
 @click.command("plot")
 @input_argument
-@click.option("-o", "--output", metavar="OUT.png", required=True,
+@click.option("-o", "--output", metavar="OUT.png", callback=output_callback, required=True,
               help="Output picture: .png, .svg or .pdf; '-' writes to stdout with --format.")
 @click.option("--format", "fmt", type=click.Choice(sorted(set(FORMATS.values()))), default=None,
               help="Output format (default: from the suffix).")

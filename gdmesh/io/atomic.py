@@ -12,6 +12,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from gdmesh.errors import InputError
+
 
 @contextlib.contextmanager
 def atomic_output(path: str, binary: bool = True):
@@ -38,7 +40,10 @@ def _publish(tmp: str, target: Path) -> None:
 def atomic_path(path: str):
     """Yield a temporary path (same suffix) for writers that want a file name."""
     target = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=target.suffix, dir=target.parent or ".")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=target.suffix, dir=target.parent or ".")
+    except OSError as exc:  # no such directory, not writable: the user's to mend, not a crash
+        raise InputError(f"{path}: cannot write ({exc.strerror or exc})") from None
     os.close(fd)
     try:
         yield tmp
