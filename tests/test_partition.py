@@ -1036,3 +1036,30 @@ def test_circle_rounds_that_cycle_go_on_to_the_exact_round(monkeypatch):
         sites, hull, tiers=(3,), fast=fast, circle_rounds=30))
     _same_partition(B._build(c, r, None, True, fast=True), exact)
     assert 3 <= len(calls) <= 15  # of 1 + 30 possible
+
+
+def test_confirmation_keys_do_not_overflow_near_the_site_limit():
+    """A vertex found by its three discs is confirmed also when the site numbers are ~1.4e6
+    (the old key, code * 3 + corner, wrapped around 2^63 from 1.46e6 sites on)."""
+    from types import SimpleNamespace
+
+    import gdmesh.partition.build as B
+    from gdmesh.partition.walk import WalkResult
+
+    v = B.MAX_SITES
+    i, j, k = v - 3, v - 2, v - 1
+    res = WalkResult(np.array([[i, j, k], [j, k, i], [k, i, j]]), np.zeros((3, 2)), np.ones(3), np.zeros(3, bool),
+                     np.zeros((0, 2), np.int64), np.zeros(0), np.zeros(0, np.int8), np.zeros(0, np.int64))
+    assert B._unconfirmed(SimpleNamespace(n_discs=v, n_sites=v), res, None) == {}
+    short = WalkResult(res.vertex_sites[:2], res.vertex_x[:2], res.vertex_t[:2], res.vertex_tie[:2],
+                       *list(dataclasses.astuple(res))[4:])
+    assert B._unconfirmed(SimpleNamespace(n_discs=v, n_sites=v), short, None) == {i: {j, k}, j: {i, k}, k: {i, j}}
+
+
+def test_too_many_sites_is_refused_plainly():
+    from gdmesh.errors import InputError
+    from gdmesh.partition.build import MAX_SITES
+
+    n = MAX_SITES + 1
+    with pytest.raises(InputError, match="at most 2097151"):
+        build_partition(np.zeros((n, 2)), np.ones(n))

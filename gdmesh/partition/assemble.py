@@ -31,7 +31,13 @@ def canonical_triples(triples):
     return np.take_along_axis(triples, cols, axis=1)
 
 
+MAX_SITES = 2_097_151  # (v - 1)^3 + ... < 2^63: triple codes fit in int64
+
+
 def triple_codes(triples, v):
+    """One int64 per (ordered) triple of site numbers below v."""
+    if v > MAX_SITES:
+        raise ValueError(f"triple codes overflow int64 for {v} sites (at most {MAX_SITES})")
     t = triples.astype(np.int64)
     return (t[:, 0] * v + t[:, 1]) * v + t[:, 2]
 

@@ -21,10 +21,10 @@ import logging
 import numpy as np
 from scipy.spatial import cKDTree
 
-from gdmesh.errors import CertificateError
+from gdmesh.errors import CertificateError, InputError
 from gdmesh.geometry.hull import disc_hull
 from gdmesh.geometry.sites import Sites, spatial_order
-from gdmesh.partition.assemble import (MERGE_RTOL, canonical_triples, close_clusters, triple_codes, site_channel_lists,
+from gdmesh.partition.assemble import (MAX_SITES, MERGE_RTOL, canonical_triples, close_clusters, triple_codes, site_channel_lists,
                                        assemble_channels, assemble_triangles)
 from gdmesh.partition.certificate import certify
 from gdmesh.partition.model import Partition
@@ -43,6 +43,10 @@ def build_partition(centres, radii, box=None, check: bool = True) -> Partition:
     circles, see _walk_rounds); if that result fails its certificate, again with
     the exact one (every disc within twice a cell's reach).
     """
+    n_sites = len(np.reshape(radii, -1)) + (4 if box is not None else 0)
+    if n_sites > MAX_SITES:
+        raise InputError(f"{n_sites} sites: the partition handles at most {MAX_SITES} (its triangle keys "
+                         "are 64-bit integers of three site numbers)")
     if not check:
         return _build(centres, radii, box, check, fast=False)
     try:
@@ -327,12 +331,6 @@ def _replace(res, new, redo):
     return out
 
 
-def _sorted_unique(x):
-    """np.unique by sorting (numpy's hash-based unique is slow on large int arrays)."""
-    x = np.sort(x)
-    return x[np.r_[True, x[1:] != x[:-1]]] if len(x) else x
-
-
 def _sorted_counts(sorted_x):
     """Unique values and counts of an already sorted array."""
     if not len(sorted_x):
@@ -366,8 +364,10 @@ def _unconfirmed(sites, res, hull, focus=None) -> dict:
     # which corner of the canonical triple found it; each disc corner must find it once
     finder = vs[:, 0]
     corner = np.argmax(tri == finder[:, None], axis=1)
-    found = _sorted_unique(codes * 3 + corner)
-    keys, counts = _sorted_counts(found // 3)
+    o = np.lexsort((corner, codes))  # (code, corner) pairs, once each (codes * 3 would overflow)
+    c, k = codes[o], corner[o]
+    first = np.r_[True, (c[1:] != c[:-1]) | (k[1:] != k[:-1])] if len(c) else np.zeros(0, bool)
+    keys, counts = _sorted_counts(c[first])
     key_sites = np.stack([keys // (v * v), (keys // v) % v, keys % v], 1)
     expected = (key_sites < n).sum(axis=1)
     need: dict = {}
