@@ -77,7 +77,8 @@ from gdmesh.elements.maps import channel_map, triangle_map
 from gdmesh.errors import GdmeshError, InputError
 from gdmesh.geometry.bisector import channel_points
 from gdmesh.geometry.sites import SIDE_NAMES
-from gdmesh.mesh.reference import reference_nodes
+from gdmesh.mesh.quality import edge_columns, jacobian_range, triangles_certainly_valid
+from gdmesh.mesh.reference import EDGES, n_interior, reference_nodes
 
 PART_INCLUSION, PART_CHANNEL, PART_TRIANGLE = 0, 1, 2
 HULL_NAME = "boundary"  # the line group of a hull domain's boundary
@@ -268,8 +269,6 @@ def _layer_cells(n_sub, pieces):
 def _quad_refine(part, pc, ps0, ps1, n_sub, K, order, start_c, end_c, hl, hh, rounds=6):
     """n_sub raised (doubling the equal parts) on the pieces where a channel quad's det J, sampled
     at a 7 x 7 lattice, is not positive (cells at a contact or a hull end are not checked)."""
-    from gdmesh.mesh.quality import jacobian_range
-
     ref, _ = reference_nodes("quad", order)
     n_sub = n_sub.copy()
     pending = np.arange(len(pc))
@@ -292,18 +291,23 @@ def _quad_refine(part, pc, ps0, ps1, n_sub, K, order, start_c, end_c, hl, hh, ro
         bad = np.unique(e_pos[cell][sc[~(jmin > 0)]])
         if not len(bad):
             break
-        n_sub[bad] = 2 * (n_sub[bad] - hl[bad] - hh[bad]) + hl[bad] + hh[bad]
+        n_sub[bad] = _doubled(n_sub[bad], hl[bad], hh[bad])
         pending = bad
+    else:
+        raise MeshError(f"channel quads still inverted after {rounds} refinements")
     return n_sub
 
 
-def _tri_split(part, pc, ps0, ps1, n_sub, K, order, starts_at_contact, ends_at_contact, size=None,
-               starts_at_hull=None, ends_at_hull=None):
+def _doubled(n_sub, at_start, at_end):
+    """Twice the equal parts of a piece, the short hull-end cells (see _cut) kept single."""
+    return 2 * n_sub - at_start - at_end
+
+
+def _tri_split(part, pc, ps0, ps1, n_sub, K, order, starts_at_contact, ends_at_contact, size,
+               starts_at_hull, ends_at_hull):
     """Diagonal (0: corners 0-2, 1: corners 1-3) of every layer cell, and the final n_sub.
 
     Each round checks only the pieces refined in the round before; a last pass gives all cells."""
-    from gdmesh.mesh.quality import triangles_certainly_valid
-
     ref, _ = reference_nodes("tri", order)
     bary = _tri_bary(ref)
     t9 = np.linspace(0.0, 1.0, 9)
@@ -314,8 +318,7 @@ def _tri_split(part, pc, ps0, ps1, n_sub, K, order, starts_at_contact, ends_at_c
         e_pos, i_of, nn = _layer_cells(n_sub, pieces)
         m = len(e_pos)
         s0, s1 = ps0[e_pos], ps1[e_pos]
-        hl = np.zeros(m, bool) if starts_at_hull is None else starts_at_hull[e_pos]
-        hh = np.zeros(m, bool) if ends_at_hull is None else ends_at_hull[e_pos]
+        hl, hh = starts_at_hull[e_pos], ends_at_hull[e_pos]
         s_lo = s0 + _cut(i_of, nn, hl, hh) * (s1 - s0)
         s_hi = np.where(i_of + 1 == nn, s1, s0 + _cut(i_of + 1, nn, hl, hh) * (s1 - s0))
         sc = np.repeat(np.arange(m), K)
@@ -324,9 +327,8 @@ def _tri_split(part, pc, ps0, ps1, n_sub, K, order, starts_at_contact, ends_at_c
         cusp = ((starts_at_contact[e_pos] & (i_of == 0)) | (ends_at_contact[e_pos] & (i_of + 1 == nn)))[sc]
         # at a hull end both corners are tangent points (a zero angle): det J = 0 there is allowed
         free = np.zeros((m * K, 4), bool)
-        if starts_at_hull is not None:
-            free[:, [0, 1]] = (starts_at_hull[e_pos] & (i_of == 0))[sc, None]
-            free[:, [2, 3]] = (ends_at_hull[e_pos] & (i_of + 1 == nn))[sc, None]
+        free[:, [0, 1]] = (hl & (i_of == 0))[sc, None]
+        free[:, [2, 3]] = (hh & (i_of + 1 == nn))[sc, None]
         ok = np.zeros((2, m * K), bool)
         for d in (0, 1):
             good = np.ones(m * K, bool)
@@ -358,8 +360,7 @@ def _tri_split(part, pc, ps0, ps1, n_sub, K, order, starts_at_contact, ends_at_c
         bad = np.unique(owner[d < 0])
         if not len(bad):
             break
-        n_sub[bad] = 2 * n_sub[bad] - (starts_at_hull[bad] + 0 if starts_at_hull is not None else 0) \
-            - (ends_at_hull[bad] + 0 if ends_at_hull is not None else 0)  # twice the equal parts
+        n_sub[bad] = _doubled(n_sub[bad], starts_at_hull[bad], ends_at_hull[bad])
         pending = bad
     else:
         raise MeshError("--cells tri: some channel cells admit no valid split into triangles")
@@ -809,7 +810,6 @@ def build_mesh(part, order: int = 2, max_angle: float | None = None, layers: int
 
 # ---------------------------------------------------------------- global numbering
 
-_EDGES = {"tri": ((0, 1), (1, 2), (2, 0)), "quad": ((0, 1), (1, 2), (2, 3), (3, 0))}
 
 
 def _number(part, groups, n_vert, order, material_ids, material_names, box_corners, n_open, stats):
@@ -826,7 +826,7 @@ def _number(part, groups, n_vert, order, material_ids, material_names, box_corne
     # every (group, cell, edge): corner pair
     pairs = []
     for grp in groups:
-        for k0, k1 in _EDGES[grp.kind]:
+        for k0, k1 in EDGES[grp.kind]:
             pairs.append(np.stack([grp.verts[:, k0], grp.verts[:, k1]], axis=1))
     pairs = np.concatenate(pairs) if pairs else np.zeros((0, 2), np.int64)
     if np.any(pairs[:, 0] == pairs[:, 1]):
@@ -837,19 +837,19 @@ def _number(part, groups, n_vert, order, material_ids, material_names, box_corne
     n_edge = len(ukey)
     if np.any(edge_count > 2):
         raise MeshError("a mesh edge shared by more than two cells (non-conforming)")
-    coords = np.full((n_vert + n_edge * (p - 1) + sum(len(g.verts) * _n_int(g.kind, p) for g in groups), 2), np.nan)
+    coords = np.full((n_vert + n_edge * (p - 1) + sum(len(g.verts) * n_interior(g.kind, p) for g in groups), 2), np.nan)
     next_int = n_vert + n_edge * (p - 1)
     pos = 0
     conns, placed = [], []
     for grp in groups:
         ref, roles = reference_nodes(grp.kind, p)
         mcells = len(grp.verts)
-        ne = len(_EDGES[grp.kind])
+        ne = len(EDGES[grp.kind])
         eid = edge_id[pos:pos + ne * mcells].reshape(ne, mcells).T  # (m, ne)
         epairs = pairs[pos:pos + ne * mcells].reshape(ne, mcells, 2).transpose(1, 0, 2)
         pos += ne * mcells
         conn = np.empty((mcells, len(roles)), np.int64)
-        nint = _n_int(grp.kind, p)
+        nint = n_interior(grp.kind, p)
         for col, role in enumerate(roles):
             if role[0] == 0:
                 conn[:, col] = grp.verts[:, role[1]]
@@ -894,22 +894,15 @@ def _number(part, groups, n_vert, order, material_ids, material_names, box_corne
     return mesh
 
 
-def _n_int(kind, p):
-    return sum(1 for r in reference_nodes(kind, p)[1] if r[0] == 2)
-
-
 def _boundary_lines(conns, groups, pairs, once, coords, box_corners, p, scale, n_open=0):
     pos = 0
     segs = []
     for grp, conn in zip(groups, conns):
-        _, roles = reference_nodes(grp.kind, p)
-        ne = len(_EDGES[grp.kind])
+        ne = len(EDGES[grp.kind])
         mcells = len(conn)
-        for k in range(ne):
+        for k, cols in enumerate(edge_columns(grp.kind, p)):
             sel = np.flatnonzero(once[pos + k * mcells: pos + (k + 1) * mcells])
             if len(sel):
-                cols = [_EDGES[grp.kind][k][0], _EDGES[grp.kind][k][1]] + \
-                    [c for c, r in enumerate(roles) if r[0] == 1 and r[1] == k]
                 segs.append(conn[np.ix_(sel, cols)])
         pos += ne * mcells
     segs = np.concatenate(segs) if segs else np.zeros((0, p + 1), np.int64)

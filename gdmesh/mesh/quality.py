@@ -16,9 +16,8 @@ import itertools
 
 import numpy as np
 
-from gdmesh.mesh.reference import reference_nodes
+from gdmesh.mesh.reference import EDGES, line_reference, reference_nodes
 
-_EDGES = {"tri": ((0, 1), (1, 2), (2, 0)), "quad": ((0, 1), (1, 2), (2, 3), (3, 0))}
 
 
 def order_of(kind: str, n_nodes: int) -> int:
@@ -32,14 +31,14 @@ def edge_columns(kind: str, order: int):
     """For each edge k: its local columns, corners first, then the edge nodes from corner k."""
     _, roles = reference_nodes(kind, order)
     out = []
-    for k, (k0, k1) in enumerate(_EDGES[kind]):
+    for k, (k0, k1) in enumerate(EDGES[kind]):
         out.append([k0, k1] + [c for c, r in enumerate(roles) if r[0] == 1 and r[1] == k])
     return out
 
 
 def lagrange_1d(order: int, t: np.ndarray):
     """Values and derivatives of the line's Lagrange basis (Gmsh order) at t in [-1, 1]."""
-    pts = np.array([-1.0, 1.0] + [-1.0 + 2.0 * j / order for j in range(1, order)])
+    pts = line_reference(order)
     V = np.vander(pts, order + 1, increasing=True)
     C = np.linalg.inv(V)
     T = np.vander(t, order + 1, increasing=True)

@@ -19,6 +19,7 @@ LINE_TYPE = {1: 1, 2: 8, 3: 26}
 CORNERS = {"tri": np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]),
            "quad": np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])}
 ORDERS = (1, 2, 3)
+EDGES = {"tri": ((0, 1), (1, 2), (2, 0)), "quad": ((0, 1), (1, 2), (2, 3), (3, 0))}  # corner pairs, in order
 
 
 def reference_nodes(kind: str, order: int):
