@@ -121,7 +121,7 @@ def assemble_triangles(sites, res, label) -> dict:
         new_s, new_c, new_r, new_split = [tsites[keep]], [centre[keep]], [radius[keep]], [split[keep]]
         order = np.argsort(cluster[merged], kind="stable")
         groups = np.split(merged[order], np.flatnonzero(np.diff(cluster[merged][order])) + 1)
-        for gid, members in enumerate(groups):
+        for members in groups:
             poly = np.unique(tsites[members])
             c = centre[members].mean(axis=0)
             r = radius[members].mean()
@@ -132,16 +132,10 @@ def assemble_triangles(sites, res, label) -> dict:
             new_s.append(fan)
             new_c.append(np.broadcast_to(c, (len(fan), 2)))
             new_r.append(np.full(len(fan), r))
-            new_split.append(np.full(len(fan), gid if len(poly) > 3 else -1))
-            if len(poly) > 3:
+            new_split.append(np.full(len(fan), len(split_lists) if len(poly) > 3 else -1))
+            if len(poly) > 3:  # a split polygon: its id is its place in split_lists
                 split_lists.append(poly)
         tsites, centre, radius, split = (np.concatenate(a) for a in (new_s, new_c, new_r, new_split))
-        # renumber split ids densely in order of appearance
-        ids = np.unique(split[split >= 0])
-        remap = np.full(len(groups), -1)
-        remap[ids] = np.arange(len(ids))
-        split = np.where(split >= 0, remap[np.maximum(split, 0)], -1)
-        split_lists = [split_lists[i] for i in range(len(split_lists))]
     # a deterministic order: by the sorted site triple
     order = np.argsort(triple_codes(canonical_triples(tsites), v), kind="stable")
     tsites, centre, radius, split = tsites[order], centre[order], radius[order], split[order]
@@ -162,7 +156,7 @@ def _preferred(a, b, n, label):
 
 
 def assemble_channels(sites, tri, hull, events, label) -> dict:
-    n, v = sites.n_discs, sites.n_sites
+    n = sites.n_discs
     ts, pts, cen = tri["triangle_sites"], tri["triangle_points"], tri["triangle_center"]
     T = len(ts)
     # every (triangle, corner): its site, the site before it and after it (counterclockwise)
@@ -173,18 +167,17 @@ def assemble_channels(sites, tri, hull, events, label) -> dict:
     nxt = ts[t_idx, (pos + 2) % 3]
     touch = pts[t_idx, pos]
     param = sites.parameter(touch, site)
-    # tie at one point (a fanned polygon): order by the previous site's touching point around the centre
-    u_self = touch - cen[t_idx]
-    u_prev = pts[t_idx, (pos + 1) % 3] - cen[t_idx]
     order = np.argsort(param, kind="stable")
     order = order[np.argsort(site[order], kind="stable")]
     same = np.flatnonzero((site[order][1:] == site[order][:-1]) & (param[order][1:] == param[order][:-1]))
     if len(same):
         # ties at one point (a fanned polygon): by the previous site's touching point around the centre
         run = np.unique(np.concatenate([same, same + 1]))
-        tie = np.mod(np.arctan2(u_prev[:, 1], u_prev[:, 0]) - np.arctan2(u_self[:, 1], u_self[:, 0]), TWO_PI)
         sub = order[run]
-        order[run] = sub[np.lexsort((tie[sub], param[sub], site[sub]))]
+        c = cen[t_idx[sub]]
+        u_self, u_prev = touch[sub] - c, pts[t_idx[sub], (pos[sub] + 1) % 3] - c
+        tie = np.mod(np.arctan2(u_prev[:, 1], u_prev[:, 0]) - np.arctan2(u_self[:, 1], u_self[:, 0]), TWO_PI)
+        order[run] = sub[np.lexsort((tie, param[sub], site[sub]))]
     site, prev, nxt, param, t_idx, pos = site[order], prev[order], nxt[order], param[order], t_idx[order], pos[order]
     m = len(site)
     start = np.flatnonzero(np.r_[True, site[1:] != site[:-1]]) if m else np.zeros(0, np.int64)
@@ -270,11 +263,10 @@ def assemble_channels(sites, tri, hull, events, label) -> dict:
         if np.any(tri_ch[t, k] >= 0):
             claimed_twice = True
         tri_ch[t, k] = has
-    indptr, site_ch = site_channel_lists(channel_sites, v)
     consistent = bool(agree and not claimed_twice)
     return dict(channel_sites=channel_sites, channel_triangles=np.stack([c0, c1], 1).astype(np.int64),
                 channel_range=channel_range, channel_corners=corners, triangle_channels=tri_ch,
-                site_channels_indptr=indptr, site_channels=site_ch, consistent=consistent)
+                consistent=consistent)
 
 
 def _channel_corners(sites, ts, pts, ca, cb, c0, c1, al, be):

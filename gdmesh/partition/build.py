@@ -66,7 +66,7 @@ def _build(centres, radii, box, check, fast) -> Partition:
     tri = assemble_triangles(sites, events, label)
     ch = assemble_channels(sites, tri, hull, events, label)
     consistent = ch.pop("consistent")
-    part = Partition(sites=sites, **tri, **ch)
+    part = Partition(sites=sites, **tri, **ch, site_channels_indptr=None, site_channels=None)  # _relabel's
     if check:
         part.certificate = certify(part, hull, consistent)
         if not part.certificate["ok"]:
@@ -160,11 +160,7 @@ def _walk_compact(sites, discs, cand, hull_mode):
     for w in np.unique(width):
         rows = np.flatnonzero(width == w)
         parts.append(walk(sites, discs[rows], cand[rows, :max(w, 1)], hull_mode, max_steps=2 * int(w) + 16))
-    return _concat(parts)
-
-
-def _concat(parts) -> WalkResult:
-    return WalkResult(*(np.concatenate([getattr(p, f) for p in parts]) for f in WalkResult.__dataclass_fields__))
+    return WalkResult.concat(parts)
 
 
 def _ball_groups(tree, sites, discs, reach, extra, budget=1 << 22):
@@ -230,13 +226,13 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
             if required:
                 cand = np.concatenate([cand, _pad([sorted(required.get(int(d), ())) for d in todo[rows]])], axis=1)
             parts.append(_walk_compact(sites, todo[rows], cand, hull_mode=hull is not None))
-        new = _concat(parts)
+        new = WalkResult.concat(parts)
         if res is None:
             res = new
         else:
             redo = np.zeros(n, bool)
             redo[todo] = True
-            res = _replace(res, new, redo)
+            res = WalkResult.concat([res.without(redo), new])
         reach = np.zeros(n)
         np.maximum.at(reach, new.vertex_sites[:, 0], new.vertex_t)
         reach_all[todo] = reach[todo]
@@ -285,19 +281,20 @@ def _circle_violators(tree, sites, res, cells) -> dict:
     sel = np.flatnonzero(np.isin(res.vertex_sites[:, 0], cells))
     v, t, trip = res.vertex_x[sel], res.vertex_t[sel], res.vertex_sites[sel]
     tol = 1e-9 * t + 1e-12 * sites.scale
-    out: dict = {}
     near = tree.query_ball_point(v, t + sites.radii.max(), workers=-1)
-    for k, members in enumerate(near):
-        m = np.asarray(members, np.int64)
-        m = m[np.linalg.norm(sites.centres[m] - v[k], axis=1) - sites.radii[m] < t[k] - tol[k]]
-        m = m[~np.isin(m, trip[k])]
-        if len(m):
-            out.setdefault(int(trip[k, 0]), set()).update(m.tolist())
-    if len(sites.offsets):
-        walls = v @ sites.normals.T - sites.offsets  # (V, 4) distance of each centre to each side
-        for k, w in zip(*np.nonzero(walls < (t - tol)[:, None])):
-            if n + w not in trip[k]:
-                out.setdefault(int(trip[k, 0]), set()).add(int(n + w))
+    k = np.repeat(np.arange(len(near)), [len(x) for x in near])  # (vertex, disc) pairs, flat
+    m = np.concatenate(near).astype(np.int64) if len(k) else np.zeros(0, np.int64)
+    inside = np.linalg.norm(sites.centres[m] - v[k], axis=1) - sites.radii[m] < t[k] - tol[k]
+    if len(sites.offsets):  # box sides: distance of the circle's centre to each
+        kw, w = np.nonzero(v @ sites.normals.T - sites.offsets < (t - tol)[:, None])
+        k, m = np.concatenate([k[inside], kw]), np.concatenate([m[inside], n + w])
+    else:
+        k, m = k[inside], m[inside]
+    own = (m[:, None] == trip[k]).any(axis=1)
+    disc, m = trip[k[~own], 0], m[~own]
+    out: dict = {}
+    for d, site in zip(disc.tolist(), m.tolist()):  # the violations only (few)
+        out.setdefault(d, set()).add(site)
     return out
 
 
@@ -311,24 +308,8 @@ def _pad(lists, width=None):
 
 def vertex_events(sites, hull, fast=False) -> WalkResult:
     if sites.n_discs == 1 and hull is not None:
-        return WalkResult(np.zeros((0, 3), np.int64), np.zeros((0, 2)), np.zeros(0), np.zeros(0, bool), np.zeros((0, 2), np.int64),
-                          np.zeros(0), np.zeros(0, np.int8), np.zeros(0, np.int64))
+        return WalkResult.empty()
     return _walk_rounds(sites, hull, fast=fast)
-
-
-def _replace(res, new, redo):
-    keep_v = ~redo[res.vertex_sites[:, 0]]
-    keep_h = ~redo[res.hull_sites[:, 0]] if len(res.hull_sites) else np.zeros(0, bool)
-    out = WalkResult(
-        np.concatenate([res.vertex_sites[keep_v], new.vertex_sites]),
-        np.concatenate([res.vertex_x[keep_v], new.vertex_x]),
-        np.concatenate([res.vertex_t[keep_v], new.vertex_t]),
-        np.concatenate([res.vertex_tie[keep_v], new.vertex_tie]),
-        np.concatenate([res.hull_sites[keep_h], new.hull_sites]),
-        np.concatenate([res.hull_angle[keep_h], new.hull_angle]),
-        np.concatenate([res.hull_kind[keep_h], new.hull_kind]),
-        np.concatenate([res.failed_discs[~redo[res.failed_discs]], new.failed_discs]))
-    return out
 
 
 def _sorted_counts(sorted_x):

@@ -59,6 +59,22 @@ class WalkResult:
     hull_kind: np.ndarray
     failed_discs: np.ndarray
 
+    @classmethod
+    def empty(cls) -> "WalkResult":
+        return cls(np.zeros((0, 3), np.int64), np.zeros((0, 2)), np.zeros(0), np.zeros(0, bool),
+                   np.zeros((0, 2), np.int64), np.zeros(0), np.zeros(0, np.int8), np.zeros(0, np.int64))
+
+    @classmethod
+    def concat(cls, parts) -> "WalkResult":
+        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in cls.__dataclass_fields__))
+
+    def without(self, discs_mask) -> "WalkResult":
+        """The events of the discs not in ``discs_mask`` (a bool per disc)."""
+        keep_v, keep_h = ~discs_mask[self.vertex_sites[:, 0]], ~discs_mask[self.hull_sites[:, 0]]
+        return WalkResult(self.vertex_sites[keep_v], self.vertex_x[keep_v], self.vertex_t[keep_v],
+                          self.vertex_tie[keep_v], self.hull_sites[keep_h], self.hull_angle[keep_h],
+                          self.hull_kind[keep_h], self.failed_discs[~discs_mask[self.failed_discs]])
+
 
 def sinusoids(sites, i, k):
     """(a, b) of site k seen from disc i (broadcast; k may be a box side)."""
@@ -114,7 +130,7 @@ def walk(sites, discs, candidates, hull_mode: bool, max_steps: int | None = None
             parts = list(pool.map(job, starts))
     else:
         parts = [job(s) for s in starts]
-    return WalkResult(*(np.concatenate([getattr(p, f) for p in parts]) for f in WalkResult.__dataclass_fields__))
+    return WalkResult.concat(parts)
 
 
 def _walk_chunk(sites, discs, cand, hull_mode, max_steps):
@@ -221,12 +237,8 @@ def _walk_chunk(sites, discs, cand, hull_mode, max_steps):
                 angle[r_] = s_end + d_back
                 done[r_[acc[r_] > TWO_PI]] = True
     failed |= ~done
-    if out_v:
-        vs, vx, vt, vtie = (np.concatenate(p) for p in zip(*out_v))
-    else:
-        vs, vx, vt, vtie = np.zeros((0, 3), np.int64), np.zeros((0, 2)), np.zeros(0), np.zeros(0, bool)
-    if out_h:
-        hs, ha, hk = (np.concatenate(p) for p in zip(*out_h))
-    else:
-        hs, ha, hk = np.zeros((0, 2), np.int64), np.zeros(0), np.zeros(0, np.int8)
+    e = WalkResult.empty()
+    vs, vx, vt, vtie = (np.concatenate(p) for p in zip(*out_v)) if out_v else \
+        (e.vertex_sites, e.vertex_x, e.vertex_t, e.vertex_tie)
+    hs, ha, hk = (np.concatenate(p) for p in zip(*out_h)) if out_h else (e.hull_sites, e.hull_angle, e.hull_kind)
     return WalkResult(vs.astype(np.int64), vx, vt, vtie, hs.astype(np.int64), ha, hk, discs[failed])
