@@ -101,8 +101,6 @@ def test_info_json_on_every_sample(path):
 
 def test_info_touching_sample_counts():
     # the sample's README promises 4 touching pairs and 4 discs on the box
-    if not (SAMPLES / "touching.csv").exists():
-        pytest.skip("no touching.csv sample")
     s = info_json(SAMPLES / "touching.csv")
     assert len(s["touching_pairs"]) == 4 and len(s["touching_box"]) == 4
     assert s["smallest_gap"]["gap"] == 0.0
@@ -175,8 +173,6 @@ def test_box_option_gives_or_overrides_the_box(tmp_path):
 
 def test_info_text_agrees_with_json():
     path = SAMPLES / "touching.csv"
-    if not path.exists():
-        pytest.skip("no touching.csv sample")
     s = info_json(path)
     result = run("info", path)
     assert result.exit_code == 0 and result.stderr == ""
@@ -192,8 +188,6 @@ def test_info_text_agrees_with_json():
 def test_stdin_dash_csv_and_json():
     for name in ("unit_cell.csv", "unit_cell.json"):
         path = SAMPLES / name
-        if not path.exists():
-            pytest.skip(f"no {name} sample")
         from_file = info_json(path)
         from_stdin = info_json("-", input=path.read_bytes())
         assert from_stdin.pop("source") == "<stdin>"
@@ -230,8 +224,6 @@ def test_bad_input_exit_2_message_on_stderr_stdout_empty_no_file(tmp_path, name)
 
 def test_verbosity_and_stdout_carries_data_only():
     path = SAMPLES / "touching.csv"
-    if not path.exists():
-        pytest.skip("no touching.csv sample")
     plain = run("info", "--json", path)
     loud = run("-v", "info", "--json", path)
     debug = run("-vv", "info", "--json", path)

@@ -172,11 +172,15 @@ def test_equal_radii_for_every_law():
 
 
 def test_radii_do_not_depend_on_the_method():
+    """The radii are drawn before placement: RSA and grow at one fraction and seed place the
+    same multiset of radii; a nearby target reuses the draw."""
     dist = RadiusDistribution("uniform", 0.01, 0.02)
+    rsa = generate(UNIT, dist, seed=9, fraction=0.3)
+    grow = generate(UNIT, dist, seed=9, fraction=0.3, method="grow")
+    np.testing.assert_array_equal(np.sort(rsa.radii), np.sort(grow.radii))
     a = generate(UNIT, dist, seed=9, fraction=0.5, method="grow")
-    b = generate(UNIT, dist, seed=9, fraction=0.3)
     c = generate(UNIT, dist, seed=9, fraction=0.5 * (1 - 1e-12), method="grow")
-    assert len(a) > len(b)
+    assert len(a) > len(rsa)
     np.testing.assert_array_equal(np.sort(a.radii), np.sort(c.radii))
 
 

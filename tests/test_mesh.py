@@ -250,8 +250,8 @@ def test_no_arc_exceeds_the_max_angle(name, deg):
     p, q = mesh.nodes[tri.conn[fan, 1]] - c, mesh.nodes[tri.conn[fan, 2]] - c
     ang = np.arctan2(p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0], np.einsum("ij,ij->i", p, q))
     assert (ang > 0).all()
-    # the rate on disc b is sampled (16 points a piece): allow a few percent
-    assert ang.max() <= np.radians(deg) * 1.05
+    # _subdivisions cuts at the arcs' actual end points, so the bound holds to round-off
+    assert ang.max() <= np.radians(deg) * (1 + 1e-9)
     # and the arcs close every circle: their angles add up to 2 pi per disc
     assert np.allclose(np.bincount(tri.site[fan], ang), 2 * np.pi)
 

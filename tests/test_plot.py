@@ -178,7 +178,18 @@ def voronoi_points(part, k, limits):
     inside = (x[:, 0] > x0 + pad) & (x[:, 0] < x1 - pad) & (x[:, 1] > y0 + pad) & (x[:, 1] < y1 - pad)
     ok = ~at_inf & inside
     ok[ok] = clearance_from_discs(part, x[ok]) * k >= MARGIN_PX
-    return x[ok]
+    # the points themselves, independently of bisector_point: as far from a as from b, and no
+    # site nearer (so a wrong bisector cannot be drawn and then "confirmed" here)
+    sites = part.sites
+    xs, sa, sb = x[ok], a[ok], b[ok]
+    every = np.arange(sites.n_sites)
+    dist = sites.project(xs[:, None, :], every[None, :]) - xs[:, None, :]
+    dist = np.linalg.norm(dist, axis=2)  # distance to each site's nearest point
+    rows = np.arange(len(xs))
+    da, db = dist[rows, sa], dist[rows, sb]
+    assert np.allclose(da, db, rtol=0, atol=1e-9 * sites.scale)
+    assert (dist.min(axis=1) >= da - 1e-9 * sites.scale).all()
+    return xs
 
 
 def flat_colour_failures(pic, points, colour):
