@@ -10,8 +10,9 @@ relative error of the inclusion area against sum(pi r^2).
 
 gdmesh: partition + mesh + .msh write, in process, then the file is read back
 by gmsh for the quality figures (not timed). Peer: rectangle and disks in OCC,
-``occ.fragment``, 2D mesh with the element size of the gdmesh mesh's mean cell
-edge, setOrder(order) (gmsh's default high-order treatment, no optimization),
+``occ.fragment``, 2D mesh with Mesh.MeshSizeMax 1.5 sqrt(box area / gdmesh's
+cell count) (the edge of a gdmesh-sized cell, roughly) and curvature sizes (12
+per 2 pi), setOrder(order) (gmsh's default high-order treatment, no optimization),
 timed from the first OCC call to the end of setOrder. The peer is skipped for
 more than --peer-max discs (it gets slow).
 """
@@ -34,12 +35,12 @@ sys.path.insert(0, str(ROOT))
 from gdmesh.inclusions import read_inclusions  # noqa: E402
 from gdmesh.io.mesh_io import write_mesh  # noqa: E402
 from gdmesh.mesh import build_mesh  # noqa: E402
-from gdmesh.mesh.quality import mesh_report  # noqa: E402
 from gdmesh.partition.build import build_partition  # noqa: E402
 
 
 def gmsh_quality(inclusion_groups=None):
-    """(cells, min minSICN, cells <= 0, inclusion area) of the current gmsh model."""
+    """(cells, min minSICN, cells with minSICN <= 0 or NaN, inclusion area) of the current gmsh model
+    (gmsh gives NaN on some degenerate cells: counted, as in mesh_quality.py)."""
     n, qmin, bad, incl = 0, np.inf, 0, 0.0
     for dim, pid in gmsh.model.getPhysicalGroups(2) or [(2, -1)]:
         if pid >= 0:
@@ -52,8 +53,8 @@ def gmsh_quality(inclusion_groups=None):
             for t, tg in zip(types, tags):
                 q = gmsh.model.mesh.getElementQualities(tg, "minSICN")
                 n += len(tg)
-                qmin = min(qmin, float(q.min()))
-                bad += int(np.sum(q <= 0))
+                qmin = min(qmin, float(np.nanmin(q)) if np.isfinite(q).any() else np.nan)
+                bad += int(np.sum(~(q > 0)))
                 if (inclusion_groups is None and name != "matrix") or (inclusion_groups and ent in inclusion_groups):
                     o = gmsh.model.mesh.getElementProperties(t)[2]
                     pts, w = gmsh.model.mesh.getIntegrationPoints(t, "Gauss%d" % (2 * o + 2))
@@ -69,12 +70,11 @@ def run_gdmesh(inc, order, tmp):
     out = Path(tmp) / "gdmesh.msh"
     write_mesh(mesh, str(out))
     dt = time.perf_counter() - t0
-    rep = mesh_report(mesh, part)
     gmsh.clear()
     gmsh.open(str(out))
     n, qmin, bad, incl = gmsh_quality()
     edge = np.sqrt(inc.box.area / max(n, 1)) * 1.5
-    return dict(time=dt, cells=n, qmin=qmin, bad=bad, incl=incl, edge=edge, report=rep)
+    return dict(time=dt, cells=n, qmin=qmin, bad=bad, incl=incl, edge=edge)
 
 
 def generate(path, n, radius, box, seed, *extra):

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import math
 import os
 import resource
 import subprocess
@@ -40,26 +39,8 @@ from scipy.spatial import cKDTree
 
 from gdmesh.inclusions import read_inclusions, validate
 
-
-def jittered_lattice(n: int, seed: int):
-    """n discs, one per cell of a unit square lattice, strictly inside their cell."""
-    rng = np.random.default_rng(seed)
-    m = math.ceil(math.sqrt(n))
-    k = np.arange(n)
-    cell = np.column_stack([k % m, k // m]) + 0.5
-    r = rng.uniform(0.2, 0.45, n)
-    room = (0.5 - r)[:, None] * (1 - 1e-6)
-    c = cell + rng.uniform(-1, 1, (n, 2)) * room
-    order = rng.permutation(n)
-    box = (0.0, 0.0, float(m), float(math.ceil(n / m)))
-    return c[order], r[order], box
-
-
-def write_csv(path: Path, c, r, box):
-    with open(path, "w", encoding="utf-8") as f:
-        f.write(f"# box: {box[0]!r},{box[1]!r},{box[2]!r},{box[3]!r}\n# jittered lattice\nx,y,r\n")
-        xyr = np.column_stack([c, r])
-        np.savetxt(f, xyr, fmt="%.17g", delimiter=",")
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import make_discs  # noqa: E402
 
 
 def _child_cpu() -> float:
@@ -94,7 +75,7 @@ def peer_csv_module(path: Path):
 
 
 def peer_loadtxt(path: Path):
-    xyr = np.loadtxt(path, delimiter=",", comments="#", skiprows=3, ndmin=2)
+    xyr = np.loadtxt(path, delimiter=",", comments="#", skiprows=2, ndmin=2)  # the box line, the header
     return xyr[:, :2], xyr[:, 2]
 
 
@@ -125,11 +106,11 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
 
-    c, r, box = jittered_lattice(args.n, args.seed)
+    xyr, box = make_discs.make_discs(args.n, seed=args.seed)  # the partition benchmark's lattice
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"discs_{args.n}.csv"
         t_write = time.perf_counter()
-        write_csv(path, c, r, box)
+        make_discs.write_csv(str(path), xyr, box)
         t_write = time.perf_counter() - t_write
         size = path.stat().st_size
         print(f"{args.n} discs, {size / 1e6:.1f} MB CSV (written in {t_write:.2f} s), best of {args.repeat}, "

@@ -50,8 +50,11 @@ def make_discs(n: int, seed: int = 0, spacing: float = 1.0, shuffle: bool = True
     return xyr, (0.0, 0.0, m * spacing, rows * spacing)
 
 
-def write_csv(path: str, xyr: np.ndarray) -> None:
+def write_csv(path: str, xyr: np.ndarray, box=None) -> None:
+    """The rows under an x,y,r header; with ``box``, a ``# box:`` line first (gdmesh reads it)."""
     with open(path, "w", newline="\n") as f:
+        if box is not None:
+            f.write(f"# box: {box[0]!r},{box[1]!r},{box[2]!r},{box[3]!r}\n")
         f.write("x,y,r\n")
         np.savetxt(f, xyr, fmt="%.17g", delimiter=",")
 

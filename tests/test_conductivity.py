@@ -22,7 +22,7 @@ from gdmesh.conductivity.fem import assemble, quadrature
 from gdmesh.inclusions import read_inclusions
 from gdmesh.inclusions.model import Box, InclusionSet
 from gdmesh.mesh import build_mesh
-from gdmesh.mesh.build import PART_INCLUSION, default_max_angle
+from gdmesh.mesh.build import PART_INCLUSION
 from gdmesh.mesh.quality import shape_derivatives, shape_functions
 from gdmesh.mesh.reference import reference_nodes
 from gdmesh.partition.build import build_partition
@@ -32,8 +32,8 @@ RESULTS = []  # (fraction, contrast, k) of every solve in this file, for the bou
 
 def mesh_of(inc, order=2, size=None, layers=1):
     part = build_partition(inc.centres, inc.radii, inc.box)
-    return build_mesh(part, order=order, size=size, layers=layers, max_angle=np.radians(default_max_angle(order)),
-                      material_ids=inc.material_ids, material_names=inc.material_names)
+    return build_mesh(part, order=order, size=size, layers=layers, material_ids=inc.material_ids,
+                      material_names=inc.material_names)
 
 
 def cell(fraction, scale=1.0):

@@ -35,7 +35,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.special import roots_jacobi
 
-from gdmesh.mesh.quality import order_of, shape_derivatives
+from gdmesh.mesh.quality import cell_jacobians, order_of
 
 CHUNK = 8192  # cells per einsum (bounds the (cells, points, nodes) arrays)
 
@@ -61,17 +61,6 @@ def quadrature(kind: str, degree: int):
     return pts, np.outer(wa, wb).reshape(-1)
 
 
-def jacobians(nodes: np.ndarray, kind: str, conn: np.ndarray, points: np.ndarray):
-    """Per cell and point: d(x, y)/du and d(x, y)/dv (m, q, 2) each, det J (m, q), and the
-    reference derivatives of the basis (q, n) each."""
-    du, dv = shape_derivatives(kind, order_of(kind, conn.shape[1]), points)
-    xy = nodes[conn]
-    xu = np.einsum("qk,mkd->mqd", du, xy)
-    xv = np.einsum("qk,mkd->mqd", dv, xy)
-    det = xu[..., 0] * xv[..., 1] - xu[..., 1] * xv[..., 0]
-    return xu, xv, det, du, dv
-
-
 def element_stiffness(nodes: np.ndarray, kind: str, conn: np.ndarray, coef: np.ndarray,
                       degree: int | None = None):
     """(m, n, n) element matrices int_cell coef grad N_i . grad N_j dx of all cells of a block,
@@ -80,7 +69,7 @@ def element_stiffness(nodes: np.ndarray, kind: str, conn: np.ndarray, coef: np.n
     to be trusted for a folded one)."""
     p = order_of(kind, conn.shape[1])
     pts, w = quadrature(kind, default_degree(p) if degree is None else degree)
-    xu, xv, det, du, dv = jacobians(nodes, kind, conn, pts)
+    xu, xv, det, du, dv = cell_jacobians(nodes[conn], kind, p, pts)
     # grad N = J^-T (dN/du, dN/dv); with J = [[x_u, x_v], [y_u, y_v]]: det J * grad N = (gx, gy)
     gx = xv[..., 1, None] * du - xu[..., 1, None] * dv  # (m, q, n)
     gy = xu[..., 0, None] * dv - xv[..., 0, None] * du

@@ -198,9 +198,9 @@ def xdmf_arrays(mesh) -> dict:
     return out
 
 
-def xdmf_text(mesh, h5_name: str) -> str:
+def xdmf_text(mesh, h5_name: str, arrays: dict) -> str:
+    """The XDMF of ``arrays`` (xdmf_arrays(mesh)), which live in ``h5_name``."""
     p = mesh.order
-    arrays = xdmf_arrays(mesh)
     blocks = [b for b in mesh.blocks if len(b.conn)]
     m = sum(len(b.conn) for b in blocks)
     top = arrays["topology"]
@@ -232,7 +232,7 @@ def write_xdmf(mesh, path: str) -> None:
             for name, a in arrays.items():
                 g.create_dataset(name, data=a)
     with atomic_output(str(target), binary=True) as f:
-        f.write(xdmf_text(mesh, h5.name).encode("ascii"))
+        f.write(xdmf_text(mesh, h5.name, arrays).encode("ascii"))
 
 
 def write_mesh(mesh, path: str, fmt: str | None = None, msh_version: str = "4.1") -> None:

@@ -87,6 +87,9 @@ def _float_fields(x):
     """(n, w) uint8: each float as text, padded with zero bytes. Rows are laid out by their
     decimal exponent (few distinct ones in a mesh), each group with plain column slices."""
     n = len(x)
+    width = 1 + DIGITS + 6 + 5  # sign, '0.000' + 17 digits, 'e-ddd'
+    if not _EXACT:
+        return _repr_rows(np.zeros((n, width), np.uint8), x, np.arange(n))
     mag = np.abs(x)
     zero = mag == 0
     finite = np.isfinite(x) & ~zero
@@ -102,10 +105,7 @@ def _float_fields(x):
     d = _digits(m, DIGITS)  # (n, 17)
     last = DIGITS - 1 - np.argmax(d[:, ::-1] != ord("0"), axis=1)  # the last nonzero digit
 
-    width = 1 + DIGITS + 6 + 5  # sign, '0.000' + 17 digits, 'e-ddd'
     out = np.zeros((n, width), np.uint8)
-    if not _EXACT:
-        return _repr_rows(out, x, np.arange(n))
     out[:, 0] = np.where(np.signbit(x) & ~zero, ord("-"), 0)
     for ev in np.unique(e).tolist():
         rows = np.flatnonzero(e == ev)

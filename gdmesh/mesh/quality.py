@@ -116,14 +116,19 @@ def sample_points(kind: str, n: int = 6) -> np.ndarray:
     return np.array([(a, b) for a in t for b in t])
 
 
-def jacobian_range(nodes: np.ndarray, kind: str, conn: np.ndarray, n: int = 6):
-    """(min, max) over the sample lattice of det J, per cell (m,) each."""
-    p = order_of(kind, conn.shape[1])
-    du, dv = shape_derivatives(kind, p, sample_points(kind, n))
-    xy = nodes[conn]
+def cell_jacobians(xy: np.ndarray, kind: str, order: int, points: np.ndarray):
+    """At reference ``points`` of cells with nodes ``xy`` (m, n, 2): d(x, y)/du and d(x, y)/dv
+    (m, q, 2) each, det J (m, q), and the basis derivatives dN/du, dN/dv (q, n) each."""
+    du, dv = shape_derivatives(kind, order, points)
     xu = np.einsum("qk,mkd->mqd", du, xy)
     xv = np.einsum("qk,mkd->mqd", dv, xy)
     det = xu[..., 0] * xv[..., 1] - xu[..., 1] * xv[..., 0]
+    return xu, xv, det, du, dv
+
+
+def jacobian_range(nodes: np.ndarray, kind: str, conn: np.ndarray, n: int = 6):
+    """(min, max) over the sample lattice of det J, per cell (m,) each."""
+    det = cell_jacobians(nodes[conn], kind, order_of(kind, conn.shape[1]), sample_points(kind, n))[2]
     return det.min(axis=1), det.max(axis=1)
 
 
@@ -265,11 +270,7 @@ def triangles_certainly_valid(xy: np.ndarray, order: int, margin: float = 0.0, f
     corners where det J may vanish (a zero angle of the geometry): their coefficient (det J at
     the corner) need only be >= -1e-9 times the largest, so det J > 0 everywhere but there."""
     pts, inv = _bernstein_tri(2 * (order - 1))
-    du, dv = shape_derivatives("tri", order, pts)
-    xu = np.einsum("qk,mkd->mqd", du, xy)
-    xv = np.einsum("qk,mkd->mqd", dv, xy)
-    det = xu[..., 0] * xv[..., 1] - xu[..., 1] * xv[..., 0]
-    coef = det @ inv.T
+    coef = cell_jacobians(xy, "tri", order, pts)[2] @ inv.T
     big = np.abs(coef).max(axis=1)
     if free is None or not np.any(free):
         return coef.min(axis=1) > margin * big
