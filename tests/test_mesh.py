@@ -859,3 +859,21 @@ def test_cli_vtu_and_xdmf(tmp_path):
     r = run("mesh", str(SAMPLES / "unit_cell.json"), "-o", str(tmp_path / "n.xdmf"), "--order", "3")
     assert r.returncode == 2 and "XDMF" in r.stderr
     assert not (tmp_path / "n.xdmf").exists() and not (tmp_path / "n.h5").exists()
+
+
+@pytest.mark.parametrize("gap,touching", [(0.0, True), (1e-13, True), (1e-7, False)])
+def test_contacts_are_the_pairs_validation_calls_touching(gap, touching):
+    """Small discs in a large box: a gap of 1e-5 r is a narrow channel, not a contact, as the
+    validation says (the mesh used 1e-9 of the box size, which made it a contact)."""
+    from gdmesh.inclusions import InclusionSet, validate
+    from gdmesh.mesh.build import _contacts
+
+    r = 0.01
+    c = np.array([[500.0, 500.0], [500.0 + 2 * r + gap, 500.0]])
+    box = Box(0.0, 0.0, 1000.0, 1000.0)
+    check = validate(InclusionSet(c, np.full(2, r), np.zeros(2, np.int32), ("inclusion",), box=box))
+    assert (len(check.touching_pairs) == 1) == touching
+    part = build_partition(c, np.full(2, r), box)
+    pair = np.flatnonzero((part.channel_sites[:, 0] < 2) & (part.channel_sites[:, 1] < 2))
+    assert len(pair) == 1
+    assert np.isfinite(_contacts(part, pair)[0]) == touching

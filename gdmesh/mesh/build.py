@@ -75,6 +75,7 @@ from scipy.sparse.csgraph import connected_components
 
 from gdmesh.elements.maps import channel_map, triangle_map
 from gdmesh.errors import GdmeshError, InputError
+from gdmesh.inclusions.validate import gap_tolerance
 from gdmesh.geometry.bisector import channel_points
 from gdmesh.geometry.sites import SIDE_NAMES
 from gdmesh.mesh.quality import edge_columns, jacobian_range, triangles_certainly_valid
@@ -200,11 +201,12 @@ def _layers_for(part, pc, ps0, ps1, n_sub, corner_channels, box_corners, h):
     return max(1, int(np.ceil(longest / h * (1 + 1e-9))))
 
 
-CONTACT_RTOL = 1e-9  # a channel narrower than this (times the input size) is a contact (as validate's touching)
+CONTACT_RTOL = 1e-9  # hull-end points closer than this (times the input size) are one point
 
 
 def _contacts(part, ch):
-    """s* of the contact point of each channel whose sites touch (width <= CONTACT_RTOL), else NaN.
+    """s* of the contact point of each channel whose sites touch, else NaN: touching as the
+    validation reports it (gap_tolerance), so a pair it calls apart is meshed apart.
 
     Disc-disc: the direction from c_a to c_b; disc-side: the direction -n of the side."""
     sites = part.sites
@@ -229,7 +231,8 @@ def _contacts(part, ch):
         sc = np.where(b < nd, s_disc, s_side)
     else:
         gap, sc = gap_disc, s_disc
-    hit = disc_a & (gap <= CONTACT_RTOL * sites.scale)
+    scale = float(np.abs(sites.centres).max() + sites.radii.max())  # validate's
+    hit = disc_a & (gap <= gap_tolerance(np.where(b < nd, ra + sites.radii[bi], ra), scale))
     # into [alpha, beta]: the range is a counterclockwise arc from alpha
     sc = rng[:, 0] + np.mod(sc - rng[:, 0], 2 * np.pi)
     inside = sc < rng[:, 1]
