@@ -77,8 +77,8 @@ def load_inclusions(path: str, box=None, fmt=None):
     """Read and validate; INPUT '-' is stdin. Reports touching pairs on stderr."""
     inc = read_inclusions(path, fmt)
     if box is not None:
-        inc = inc.with_box(box)
-    check = validate(inc, box_where="--box" if box is not None else None)
+        inc = inc.with_box(box, "--box")
+    check = validate(inc)
     if len(check.touching_pairs):
         log.info("%d touching pair(s) (gap within tolerance), e.g. %s", len(check.touching_pairs),
                  ", ".join(f"{i}-{j}" for i, j in check.touching_pairs[:5].tolist()))

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from gdmesh.generate.rsa import rsa
+from gdmesh.generate.rsa import MAX_ATTEMPTS, rsa
 from gdmesh.inclusions.model import Box
 
 #: area fraction of the RSA start (comfortably below RSA jamming)
@@ -150,7 +150,7 @@ def _start_scale(radii, gap, area):
 
 
 def grow(radii, box: Box, rng: np.random.Generator, gap: float = 0.0, margin: float = 0.0,
-         max_attempts: int | None = None, progress=None) -> GrowResult:
+         max_attempts: int = MAX_ATTEMPTS, progress=None) -> GrowResult:
     """Place discs of the given radii (priority order) densely; see the module docstring.
 
     ``progress(fraction, target)`` is called after each accepted growth step.
@@ -158,12 +158,11 @@ def grow(radii, box: Box, rng: np.random.Generator, gap: float = 0.0, margin: fl
     radii = np.asarray(radii, dtype=np.float64)
     inner = (box.x1 - box.x0 - 2 * margin) * (box.y1 - box.y0 - 2 * margin)
     full = float(np.sum(np.pi * radii**2)) / box.area
-    kw = {} if max_attempts is None else {"max_attempts": max_attempts}
     scale = _start_scale(radii, gap, inner)
     for _ in range(4):  # a large gap can still jam the start: start smaller
         if scale == 0.0:
             return GrowResult(np.empty((0, 2)), np.empty(0), np.empty(0, np.int64), 0.0, True)
-        start = rsa(radii * scale, box, rng, gap, margin, **kw)
+        start = rsa(radii * scale, box, rng, gap, margin, max_attempts=max_attempts)
         if not start.jammed:
             break
         scale *= 0.7

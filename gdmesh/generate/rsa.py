@@ -54,14 +54,12 @@ class RsaResult:
     """Placed discs (acceptance order) and the bookkeeping worth reporting.
 
     centres (M, 2), radii (M,), order (M,) index of each placed disc in the
-    input radii; attempts is the number of trials made; jammed is True when
-    RSA gave up before placing all discs.
+    input radii; jammed is True when RSA gave up before placing all discs.
     """
 
     centres: np.ndarray
     radii: np.ndarray
     order: np.ndarray
-    attempts: int
     jammed: bool
 
 
@@ -173,7 +171,6 @@ def rsa(radii: np.ndarray, box: Box, rng: np.random.Generator, gap: float = 0.0,
 
     pending = np.arange(n)
     placed_order = []
-    attempts = 0
     since_accept = 0  # consecutive failed trials
     while len(pending) and since_accept < max_attempts:
         disc = _round_layout(pending, batch)
@@ -199,7 +196,6 @@ def rsa(radii: np.ndarray, box: Box, rng: np.random.Generator, gap: float = 0.0,
         per = len(disc) // min(len(pending), len(disc))  # trials per disc in this round
         before = np.cumsum(placed.reshape(-1, per), axis=1) - placed.reshape(-1, per)
         made = (before == 0).reshape(-1)
-        attempts += int(made.sum())
         if len(win):
             since_accept = int(made[win[-1] + 1:].sum())
             grid.add(x[win], y[win], r[win], cells[win])
@@ -212,4 +208,4 @@ def rsa(radii: np.ndarray, box: Box, rng: np.random.Generator, gap: float = 0.0,
             progress(n - len(pending), n)
     cat = lambda parts: np.concatenate(parts) if parts else np.empty(0)  # noqa: E731
     return RsaResult(np.column_stack([cat(px), cat(py)]), cat(pr), cat(placed_order).astype(np.int64),
-                     attempts, jammed=len(pending) > 0)
+                     jammed=len(pending) > 0)

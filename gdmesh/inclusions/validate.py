@@ -78,7 +78,7 @@ def validate_box(box: Box, where: str) -> None:
         raise InputError(f"{where}: the box needs y1 > y0 (got y0={box.y0:g}, y1={box.y1:g})")
 
 
-def validate(inc: InclusionSet, box_where: str | None = None) -> Validation:
+def validate(inc: InclusionSet) -> Validation:
     """Refuse an invalid inclusion set with an InputError naming the place.
 
     Checks: finite numbers, radius > 0, the box, inclusions inside the box,
@@ -95,7 +95,7 @@ def validate(inc: InclusionSet, box_where: str | None = None) -> Validation:
     touching_box = np.empty(0, np.int64)
     if inc.box is not None:
         b = inc.box
-        validate_box(b, box_where or inc.box_where or f"{inc.source}: box")
+        validate_box(b, inc.box_where or f"{inc.source}: box")
         tol = gap_tolerance(r, scale)
         # gaps to the four sides, in the site order bottom, right, top, left
         side_gap = np.stack([c[:, 1] - r - b.y0, b.x1 - c[:, 0] - r, b.y1 - c[:, 1] - r, c[:, 0] - r - b.x0], axis=1)
