@@ -67,7 +67,7 @@ def test_command_line_mistakes_exit_2_with_stdout_empty(tmp_path):
                  ["info", "--box", "0,0,1,one", str(SAMPLES / "unit_cell.csv")]):
         result = run(*args)
         assert result.exit_code == 2, args
-        assert result.stdout == "" and "Error" in result.stderr, args
+        assert result.stdout == "" and "error" in result.stderr.lower(), args
     assert "--box" in run("info", "--box", "0,0,1", str(SAMPLES / "unit_cell.csv")).stderr
 
 

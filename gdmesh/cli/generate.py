@@ -10,13 +10,11 @@ from pathlib import Path
 
 import click
 
-from gdmesh.cli.options import output_option
+from gdmesh.cli.options import box_callback, output_option
 from gdmesh.errors import InputError
 from gdmesh.generate import (MAX_ATTEMPTS, METHODS, achieved_fraction, generate, parse_distribution,
                              parse_radius)
 from gdmesh.inclusions import write_inclusions
-from gdmesh.inclusions.readers import parse_box
-from gdmesh.inclusions.validate import validate_box
 
 log = logging.getLogger("gdmesh")
 
@@ -38,15 +36,6 @@ class _Count(click.ParamType):
 
 def _bad(param_hint, exc):
     return click.BadParameter(str(exc).split(": ", 1)[-1], param_hint=param_hint)
-
-
-def _box(ctx, param, value):
-    try:
-        box = parse_box(value, "--box")
-        validate_box(box, "--box")
-    except InputError as exc:
-        raise _bad("'--box'", exc) from None
-    return box
 
 
 def _radius(ctx, param, value):
@@ -107,7 +96,7 @@ class _Progress:
               help="Minimum gap between two discs.")
 @click.option("--margin", type=float, default=0.0, show_default=True, callback=_nonnegative, metavar="M",
               help="Minimum distance of a disc to the box sides.")
-@click.option("--box", required=True, metavar="X0,Y0,X1,Y1", callback=_box, help="The box domain.")
+@click.option("--box", required=True, metavar="X0,Y0,X1,Y1", callback=box_callback, help="The box domain.")
 @click.option("--seed", type=click.IntRange(min=0), required=True, metavar="S",
               help="Seed of the random generator; the same arguments give the same file.")
 @click.option("--method", type=click.Choice(METHODS), default="rsa", show_default=True,

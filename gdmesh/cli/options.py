@@ -12,23 +12,25 @@ import click
 from gdmesh.errors import InputError
 from gdmesh.inclusions import read_inclusions, validate
 from gdmesh.inclusions.readers import parse_box
+from gdmesh.inclusions.validate import validate_box
 
 log = logging.getLogger("gdmesh")
 
 
-def _box_callback(ctx, param, value):
+def box_callback(ctx, param, value):
+    """X0,Y0,X1,Y1 -> a checked Box (x1 > x0, y1 > y0), for --box and the like."""
     if value is None:
         return None
-    try:
-        return parse_box(value, "--box")
-    except InputError as exc:
-        raise click.BadParameter(str(exc).split(": ", 1)[-1]) from None
+    flag = "--" + param.name
+    box = parse_box(value, flag)  # an InputError names the option: one line, exit 2
+    validate_box(box, flag)
+    return box
 
 
 input_argument = click.argument("input", metavar="INPUT", type=str)
 input_format_option = click.option("--input-format", type=click.Choice(["csv", "json"]), default=None,
                                    help="Input format (default: from the suffix; stdin: sniffed).")
-box_option = click.option("--box", metavar="X0,Y0,X1,Y1", callback=_box_callback, default=None,
+box_option = click.option("--box", metavar="X0,Y0,X1,Y1", callback=box_callback, default=None,
                           help="Box domain (overrides the file's). Without a box: the convex hull.")
 
 

@@ -8,11 +8,9 @@ from pathlib import Path
 
 import click
 
-from gdmesh.cli.options import (box_option, input_argument, input_format_option, load_inclusions, output_callback,
+from gdmesh.cli.options import (box_callback, box_option, input_argument, input_format_option, load_inclusions, output_callback,
                                 require_domain)
 from gdmesh.errors import InputError
-from gdmesh.inclusions.readers import parse_box
-from gdmesh.inclusions.validate import validate_box
 from gdmesh.io.atomic import atomic_output
 from gdmesh.partition.build import build_partition
 from gdmesh.plot import MAX_LABELS
@@ -34,14 +32,8 @@ def _draw_module():
 
 
 def _window(ctx, param, value):
-    if value is None:
-        return None
-    try:
-        box = parse_box(value, "--window")
-        validate_box(box, "--window")
-    except InputError as exc:
-        raise click.BadParameter(str(exc).split(": ", 1)[-1]) from None
-    return (box.x0, box.y0, box.x1, box.y1)
+    box = box_callback(ctx, param, value)
+    return None if box is None else (box.x0, box.y0, box.x1, box.y1)
 
 
 @click.command("plot")
