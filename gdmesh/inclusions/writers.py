@@ -33,15 +33,13 @@ def inclusions_to_csv(inc: InclusionSet) -> str:
 
 
 def inclusions_to_json(inc: InclusionSet) -> str:
-    doc = {}
-    if inc.box is not None:
-        doc["domain"] = {"box": inc.box.as_list()}
+    """One inclusion per line: readable, and json's C encoder (indent= falls back to Python's,
+    2x slower on 10^6 discs)."""
     names = inc.material_names
-    doc["inclusions"] = [
-        {"shape": "disc", "center": [float(x), float(y)], "radius": float(r), "material": names[m]}
-        for (x, y), r, m in zip(inc.centres.tolist(), inc.radii.tolist(), inc.material_ids.tolist())
-    ]
-    return json.dumps(doc, indent=1) + "\n"
+    items = [json.dumps({"shape": "disc", "center": [x, y], "radius": r, "material": names[m]})
+             for (x, y), r, m in zip(inc.centres.tolist(), inc.radii.tolist(), inc.material_ids.tolist())]
+    head = "{\n" + (f' "domain": {json.dumps({"box": inc.box.as_list()})},\n' if inc.box is not None else "")
+    return head + ' "inclusions": [\n  ' + ",\n  ".join(items) + "\n ]\n}\n"
 
 
 def write_inclusions(inc: InclusionSet, path: str, fmt: str | None = None) -> None:
