@@ -132,19 +132,23 @@ def jacobian_range(nodes: np.ndarray, kind: str, conn: np.ndarray, n: int = 6):
     return det.min(axis=1), det.max(axis=1)
 
 
+def oriented_edges(kind: str, conn: np.ndarray) -> list:
+    """Per edge k of the cells, (m, p + 1) node ids in one orientation per edge whatever the
+    cell: the smaller corner first, then the edge nodes from it (equal rows = one edge)."""
+    out = []
+    for cols in edge_columns(kind, order_of(kind, conn.shape[1])):
+        e = conn[:, cols]
+        fwd = e[:, 0] < e[:, 1]
+        inner = np.where(fwd[:, None], e[:, 2:], e[:, :1:-1])
+        out.append(np.concatenate([np.sort(e[:, :2], axis=1), inner], axis=1))
+    return out
+
+
 def conformity(blocks, nodes, box=None, tol: float = 1e-9) -> dict:
     """Edges of all cells of ``blocks`` [(kind, conn), ...]: every edge in one or two cells,
     a shared edge with identical nodes (in opposite directions), open edges on the box
     (x0, y0, x1, y1) if given. Returns counts and a list of problems (empty when conforming)."""
-    seqs = []
-    for kind, conn in blocks:
-        p = order_of(kind, conn.shape[1])
-        for cols in edge_columns(kind, p):
-            e = conn[:, cols]
-            fwd = e[:, 0] < e[:, 1]
-            inner = e[:, 2:]
-            inner = np.where(fwd[:, None], inner, inner[:, ::-1])
-            seqs.append(np.concatenate([np.sort(e[:, :2], axis=1), inner], axis=1))
+    seqs = [e for kind, conn in blocks for e in oriented_edges(kind, conn)]
     if not seqs:
         return {"edges": 0, "interior": 0, "open": 0, "problems": []}
     width = max(s.shape[1] for s in seqs)

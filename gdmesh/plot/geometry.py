@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from gdmesh.geometry.bisector import bisector_point, channel_points
-from gdmesh.mesh.quality import lagrange_1d, edge_columns, order_of
+from gdmesh.mesh.quality import lagrange_1d, oriented_edges
 
 FIRST_SEGMENTS = 4  # a Voronoi edge is first evaluated at this many segments (enough for most)
 ARC_SEGMENTS = 2  # the same for a channel's arcs
@@ -174,15 +174,9 @@ def voronoi_polylines(part, rect, tol: float, n_hull: int = VORONOI_HULL_SAMPLES
 
 def mesh_edge_polylines(mesh, n: int = MESH_EDGE_SAMPLES) -> np.ndarray:
     """(M, q, 2): every cell edge once, on its Lagrange curve (q = 2 at order 1, else n)."""
-    edges = []
-    for blk in mesh.blocks:
-        p = order_of(blk.kind, blk.conn.shape[1])
-        edges += [blk.conn[:, cols] for cols in edge_columns(blk.kind, p)]
+    edges = [e for blk in mesh.blocks for e in oriented_edges(blk.kind, blk.conn)]
     ids = np.concatenate(edges) if edges else np.zeros((0, mesh.order + 1), int)
-    # one orientation per edge (corners first, then the edge nodes from the first corner)
-    flip = ids[:, 0] > ids[:, 1]
-    rev = np.concatenate([ids[:, 1::-1], ids[:, :1:-1]], axis=1)
-    ids = np.unique(np.where(flip[:, None], rev, ids), axis=0)
+    ids = np.unique(ids, axis=0)
     p = ids.shape[1] - 1
     N, _ = lagrange_1d(p, np.linspace(-1.0, 1.0, 2 if p == 1 else n))
     return np.einsum("qk,mkd->mqd", N, mesh.nodes[ids])
