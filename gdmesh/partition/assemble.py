@@ -136,9 +136,6 @@ def assemble_triangles(sites, res, label) -> dict:
             if len(poly) > 3:  # a split polygon: its id is its place in split_lists
                 split_lists.append(poly)
         tsites, centre, radius, split = (np.concatenate(a) for a in (new_s, new_c, new_r, new_split))
-    # a deterministic order: by the sorted site triple
-    order = np.argsort(triple_codes(canonical_triples(tsites), v), kind="stable")
-    tsites, centre, radius, split = tsites[order], centre[order], radius[order], split[order]
     points = sites.project(centre[:, None, :], tsites)
     indptr = np.concatenate([[0], np.cumsum([len(p) for p in split_lists])]).astype(np.int64)
     flat = np.concatenate(split_lists).astype(np.int64) if split_lists else np.zeros(0, np.int64)
