@@ -1063,3 +1063,50 @@ def test_too_many_sites_is_refused_plainly():
     n = MAX_SITES + 1
     with pytest.raises(InputError, match="at most 2097151"):
         build_partition(np.zeros((n, 2)), np.ones(n))
+
+
+# ---------------------------------------------------------------- sorting and keys of the assembly
+
+@pytest.mark.parametrize("kind", ["random", "rounded", "integers", "all equal", "huge integers"])
+def test_group_sort_is_a_stable_lexsort(kind):
+    """group_sort packs (group, quantized key, position) into one word; colliding
+    quantized keys are put in exact order afterwards, so it must equal lexsort."""
+    from gdmesh.partition.assemble import group_sort
+
+    rng = np.random.default_rng(7)
+    for m in (0, 1, 2, 17, 5000):
+        g = rng.integers(0, max(1, m // 4), m)
+        key = {"random": rng.random(m), "rounded": np.round(rng.random(m), 2),
+               "integers": rng.integers(-3, 3, m).astype(float), "all equal": np.full(m, 0.25),
+               "huge integers": rng.integers(0, 1 << 42, m) * (1 << 10) + rng.integers(0, 3, m)}[kind]
+        assert np.array_equal(group_sort(g, key), np.lexsort((key, g)))
+    # wide groups leave few bits for the key: every row then collides with its neighbours
+    g = rng.integers(0, 1 << 40, 3000)
+    key = rng.random(3000)
+    assert np.array_equal(group_sort(np.repeat(g[:30], 100), key), np.lexsort((key, np.repeat(g[:30], 100))))
+
+
+def test_rotation_codes_match_canonical_triples():
+    from gdmesh.partition.assemble import canonical_triples, rotation_codes, triple_codes
+
+    rng = np.random.default_rng(3)
+    v = 1000
+    t = np.stack([rng.permutation(v)[:3] for _ in range(3000)])
+    code, corner = rotation_codes(t, v)
+    canon = canonical_triples(t)
+    assert np.array_equal(code, triple_codes(canon, v))
+    assert np.array_equal(canon[np.arange(len(t)), corner], t[:, 0])  # where the first site went
+
+
+@pytest.mark.parametrize("v", [1000, 2_000_000])
+def test_sorted_code_corner_pairs_both_ways(v):
+    """Packed into one word where code * 4 + corner fits in int64, lexsorted where it does not."""
+    from gdmesh.partition.build import _sorted_pairs
+
+    rng = np.random.default_rng(5)
+    codes = rng.integers(0, v ** 3 // 2, 4000) // 7 * 7  # many repeated codes
+    codes[1::2] = codes[::2]  # every code twice
+    corner = rng.integers(0, 3, 4000)
+    c, k = _sorted_pairs(codes, corner, v)
+    o = np.lexsort((corner, codes))
+    assert np.array_equal(c, codes[o]) and np.array_equal(k, corner[o])

@@ -73,19 +73,22 @@ class Sites:
         shape = np.broadcast_shapes(x.shape[:-1], site.shape)
         xf = np.broadcast_to(x, shape + (2,)).reshape(-1, 2)
         sf = np.broadcast_to(site, shape).reshape(-1)
+        n = self.n_discs
+        # every row as a disc first (side rows clipped to a disc, then overwritten: they are few)
+        di = np.minimum(sf, n - 1) if len(self.offsets) else sf
+        c = self.centres[di]
+        vx, vy = xf[:, 0] - c[:, 0], xf[:, 1] - c[:, 1]
+        norm = np.sqrt(vx * vx + vy * vy)
+        scale = self.radii[di] / np.where(norm > 0, norm, 1.0)
         out = np.empty_like(xf)
-        disc = sf < self.n_discs
-        d = np.flatnonzero(disc) if len(self.offsets) else slice(None)
-        c, r = self.centres[sf[d]], self.radii[sf[d]]
-        v = xf[d] - c
-        norm = np.sqrt(v[:, 0] ** 2 + v[:, 1] ** 2)
-        out[d] = c + (r / np.where(norm > 0, norm, 1.0))[:, None] * v
+        out[:, 0] = c[:, 0] + scale * vx
+        out[:, 1] = c[:, 1] + scale * vy
         if len(self.offsets):
-            w = np.flatnonzero(~disc)
-            n = self.normals[sf[w] - self.n_discs]
+            w = np.flatnonzero(sf >= n)
+            nrm = self.normals[sf[w] - n]
             xw = xf[w]
-            h = xw[:, 0] * n[:, 0] + xw[:, 1] * n[:, 1] - self.offsets[sf[w] - self.n_discs]
-            out[w] = xw - h[:, None] * n
+            h = xw[:, 0] * nrm[:, 0] + xw[:, 1] * nrm[:, 1] - self.offsets[sf[w] - n]
+            out[w] = xw - h[:, None] * nrm
         return out.reshape(shape + (2,))
 
     def parameter(self, p: np.ndarray, site: np.ndarray) -> np.ndarray:

@@ -26,9 +26,13 @@ def site_channel_lists(channel_sites, v):
 
 def canonical_triples(triples):
     """Rotate each counterclockwise triple so its smallest site comes first."""
-    r = np.argmin(triples, axis=1)
-    cols = (r[:, None] + np.arange(3)) % 3
-    return np.take_along_axis(triples, cols, axis=1)
+    a, b, c = triples[:, 0], triples[:, 1], triples[:, 2]
+    first = (a <= b) & (a <= c)  # as argmin: the first smallest
+    second = ~first & (b <= c)
+    out = np.empty_like(triples)
+    for col, (x, y, z) in enumerate(((a, b, c), (b, c, a), (c, a, b))):
+        out[:, col] = np.where(first, x, np.where(second, y, z))
+    return out
 
 
 MAX_SITES = 2_097_151  # (v - 1)^3 + ... < 2^63: triple codes fit in int64
@@ -40,6 +44,45 @@ def triple_codes(triples, v):
         raise ValueError(f"triple codes overflow int64 for {v} sites (at most {MAX_SITES})")
     t = triples.astype(np.int64)
     return (t[:, 0] * v + t[:, 1]) * v + t[:, 2]
+
+
+def rotation_codes(triples, v):
+    """The code of each ordered triple's canonical rotation (the smallest of its
+    three rotations' codes, as the smallest site leads), and the position of the
+    triple's first site in that rotation."""
+    a, b, c = triples[:, 0].astype(np.int64), triples[:, 1].astype(np.int64), triples[:, 2].astype(np.int64)
+    triple_codes(triples[:0], v)  # the overflow check
+    ca, cb, cc = (a * v + b) * v + c, (b * v + c) * v + a, (c * v + a) * v + b
+    code = np.minimum(np.minimum(ca, cb), cc)
+    corner = np.where(code == ca, 0, np.where(code == cb, 2, 1))
+    return code, corner
+
+
+def group_sort(group, key):
+    """The permutation np.lexsort((key, group)) gives (stable: by group, then key,
+    then position), from one sort of packed 64-bit words: group, key quantized to
+    the bits left, position. Rows whose group and quantized key collide are put
+    in exact order afterwards (there are few)."""
+    m = len(group)
+    if m < 2:
+        return np.arange(m)
+    group = np.asarray(group, np.int64)
+    g_bits = max(int(group.max()).bit_length(), 1)
+    i_bits = max((m - 1).bit_length(), 1)
+    q_bits = max(63 - g_bits - i_bits, 0)
+    lo, hi = float(np.min(key)), float(np.max(key))
+    scale = ((1 << q_bits) - 1) / (hi - lo) if hi > lo and np.isfinite(hi - lo) else 0.0
+    # floor of a monotone float map: key order is kept, equal keys stay equal
+    q = np.minimum(((np.asarray(key, float) - lo) * scale).astype(np.int64), (1 << q_bits) - 1)
+    packed = np.sort((group << (q_bits + i_bits)) | (q << i_bits) | np.arange(m))
+    order = packed & ((1 << i_bits) - 1)
+    top = packed >> i_bits  # (group, q)
+    clash = np.flatnonzero(top[1:] == top[:-1])
+    if len(clash):
+        at = np.unique(np.concatenate([clash, clash + 1]))
+        sub = order[at]
+        order[at] = sub[np.lexsort((sub, key[sub], group[sub]))]
+    return order
 
 
 def close_clusters(points, tol):
@@ -156,26 +199,24 @@ def assemble_channels(sites, tri, hull, events, label) -> dict:
     n = sites.n_discs
     ts, pts, cen = tri["triangle_sites"], tri["triangle_points"], tri["triangle_center"]
     T = len(ts)
-    # every (triangle, corner): its site, the site before it and after it (counterclockwise)
-    t_idx = np.repeat(np.arange(T), 3)
-    pos = np.tile(np.arange(3), T)
-    site = ts[t_idx, pos]
-    prev = ts[t_idx, (pos + 1) % 3]
-    nxt = ts[t_idx, (pos + 2) % 3]
-    touch = pts[t_idx, pos]
+    # every (triangle, corner), flat (3 t + corner): its site, the site before it and after it (counterclockwise)
+    site = ts.reshape(-1)
+    prev = ts[:, [1, 2, 0]].reshape(-1)
+    nxt = ts[:, [2, 0, 1]].reshape(-1)
+    touch = pts.reshape(-1, 2)
     param = sites.parameter(touch, site)
-    order = np.argsort(param, kind="stable")
-    order = order[np.argsort(site[order], kind="stable")]
+    order = group_sort(site, param)
     same = np.flatnonzero((site[order][1:] == site[order][:-1]) & (param[order][1:] == param[order][:-1]))
     if len(same):
         # ties at one point (a fanned polygon): by the previous site's touching point around the centre
         run = np.unique(np.concatenate([same, same + 1]))
         sub = order[run]
-        c = cen[t_idx[sub]]
-        u_self, u_prev = touch[sub] - c, pts[t_idx[sub], (pos[sub] + 1) % 3] - c
+        c = cen[sub // 3]
+        u_self, u_prev = touch[sub] - c, pts[sub // 3, (sub % 3 + 1) % 3] - c
         tie = np.mod(np.arctan2(u_prev[:, 1], u_prev[:, 0]) - np.arctan2(u_self[:, 1], u_self[:, 0]), TWO_PI)
         order[run] = sub[np.lexsort((tie, param[sub], site[sub]))]
-    site, prev, nxt, param, t_idx, pos = site[order], prev[order], nxt[order], param[order], t_idx[order], pos[order]
+    site, prev, nxt, param = site[order], prev[order], nxt[order], param[order]
+    t_idx, pos = order // 3, order % 3
     m = len(site)
     start = np.flatnonzero(np.r_[True, site[1:] != site[:-1]]) if m else np.zeros(0, np.int64)
     size = np.diff(np.r_[start, m]).astype(np.int64)
@@ -192,14 +233,20 @@ def assemble_channels(sites, tri, hull, events, label) -> dict:
         if hi > lo:
             k = lo + (np.searchsorted(param[lo:hi], np.angle(np.exp(1j * ang))) - 1) % (hi - lo)
             joined[k] = False
-    rows = []  # (a, b, t0, t1, alpha, beta)
-
     def extent(a, lo, hi):
         return np.where(a < n, lo + np.mod(hi - lo, TWO_PI), hi)
 
-    # finite channels
-    j = np.flatnonzero(joined)
-    rows.append((site[j], nxt[j], t_idx[j], t_idx[succ[j]], param[j], extent(site[j], param[j], param[succ[j]])))
+    # finite channels, from their preferred site: a at corner p of t0 (b after it), at p' of t1 (b before it)
+    j = np.flatnonzero(joined & _preferred(site, nxt, n, label))
+    sj = succ[j]
+    f0, f1 = order[j], order[sj]  # flat (triangle, corner) of a at both ends
+    fin_t0, fin_t1 = f0 // 3, f1 // 3
+    fin_range = np.stack([param[j], extent(site[j], param[j], param[sj])], 1)
+    b0 = f0 + np.where(f0 % 3 == 0, 2, -1)  # the corner before a's in t0
+    b1 = f1 + np.where(f1 % 3 == 2, -2, 1)  # the corner after a's in t1
+    fin_corners = np.stack([touch[f0], touch[f1], touch[b1], touch[b0]], 1)
+    fin_slots = np.concatenate([b0, f1])  # triangle sides (3 t + k: corners k, k + 1) they end at
+    fin_sites = np.stack([site[j], nxt[j]], 1)
     # an open end: a hull end (discs) or a box corner (sides)
     o = np.flatnonzero(~joined)
     a, e, p_ = site[o], nxt[o], prev[succ[o]]
@@ -218,11 +265,11 @@ def assemble_channels(sites, tri, hull, events, label) -> dict:
         tau = np.stack([-nrm[:, 1], nrm[:, 0]], 1)
         beta_o[~disc] = np.einsum("ij,ij->i", seg[:, 0], tau)  # the corner where the side starts
         alpha_i[~disc] = np.einsum("ij,ij->i", seg[:, 1], tau)
-    rows.append((a, e, t_idx[o], np.full(len(o), -1), alpha_o, beta_o))
-    rows.append((a, p_, np.full(len(o), -1), t_idx[succ[o]], alpha_i, beta_i))
+    rows = [(a, e, t_idx[o], np.full(len(o), -1), alpha_o, beta_o),
+            (a, p_, np.full(len(o), -1), t_idx[succ[o]], alpha_i, beta_i)]  # (a, b, t0, t1, alpha, beta)
     ca, cb, c0, c1, al, be = (np.concatenate(x) for x in zip(*rows))
     mine = _preferred(ca, cb, n, label)
-    agree = _twins_agree(t_idx, pos, succ, joined)
+    agree = _twins_agree(order, succ, joined)
     ca, cb, c0, c1, al, be = ca[mine], cb[mine], c0[mine], c1[mine], al[mine], be[mine]
     # channels with no triangle at all: both ends on the hull (collinear discs, N = 2)
     if hull is not None and len(hull.sites) > 1:
@@ -244,25 +291,28 @@ def assemble_channels(sites, tri, hull, events, label) -> dict:
             ca, cb = np.concatenate([ca, fa]), np.concatenate([cb, fb])
             c0, c1 = np.concatenate([c0, -np.ones(len(fa), int)]), np.concatenate([c1, -np.ones(len(fa), int)])
             al, be = np.concatenate([al, phi - w]), np.concatenate([be, phi + w])
-    channel_sites = np.stack([ca, cb], 1).astype(np.int64)
-    channel_range = np.stack([al, be], 1)
-    corners = _channel_corners(sites, ts, pts, ca, cb, c0, c1, al, be)
+    F = len(j)
+    channel_sites = np.concatenate([fin_sites, np.stack([ca, cb], 1)]).astype(np.int64)
+    channel_triangles = np.concatenate([np.stack([fin_t0, fin_t1], 1), np.stack([c0, c1], 1)]).astype(np.int64)
+    channel_range = np.concatenate([fin_range, np.stack([al, be], 1)])
+    corners = np.concatenate([fin_corners, _channel_corners(sites, ts, pts, ca, cb, c0, c1, al, be)])
     # which side of each end triangle a channel is
-    tri_ch = np.full((T, 3), -1, np.int64)
-    claimed_twice = False
+    slots = [fin_slots]
     for end in (c0, c1):
         has = np.flatnonzero(end >= 0)
         t = end[has]
         s3 = ts[t]
         side_ok = ((s3 == ca[has, None]) & (np.roll(s3, -1, axis=1) == cb[has, None])) | \
                   ((s3 == cb[has, None]) & (np.roll(s3, -1, axis=1) == ca[has, None]))
-        k = np.argmax(side_ok, axis=1)
-        if np.any(tri_ch[t, k] >= 0):
-            claimed_twice = True
-        tri_ch[t, k] = has
+        slots.append(3 * t + np.argmax(side_ok, axis=1))
+    owner = np.concatenate([np.arange(F), np.arange(F), F + np.flatnonzero(c0 >= 0), F + np.flatnonzero(c1 >= 0)])
+    slots = np.concatenate(slots)
+    tri_ch = np.full(3 * T, -1, np.int64)
+    tri_ch[slots] = owner
+    claimed_twice = bool(len(slots)) and int(np.bincount(slots, minlength=3 * T).max()) > 1
     consistent = bool(agree and not claimed_twice)
-    return dict(channel_sites=channel_sites, channel_triangles=np.stack([c0, c1], 1).astype(np.int64),
-                channel_range=channel_range, channel_corners=corners, triangle_channels=tri_ch,
+    return dict(channel_sites=channel_sites, channel_triangles=channel_triangles,
+                channel_range=channel_range, channel_corners=corners, triangle_channels=tri_ch.reshape(T, 3),
                 consistent=consistent)
 
 
@@ -283,22 +333,22 @@ def _channel_corners(sites, ts, pts, ca, cb, c0, c1, al, be):
     return corners
 
 
-def _twins_agree(t_idx, pos, succ, joined) -> bool:
+def _twins_agree(order, succ, joined) -> bool:
     """Both sites of every channel see it: the pair (T_a -> T_b) around site s
     with edge site e must be the pair (T_b -> T_a) around e, and an open end
-    around s an open end around e (checked by position, no sorting)."""
-    m = len(t_idx)
+    around s an open end around e (checked by position, no sorting).
+    ``order``: the flat (triangle, corner) index 3 t + k at each sorted position."""
+    m = len(order)
     if not m:
         return True
     at = np.empty(m, np.int64)
-    at[t_idx * 3 + pos] = np.arange(m)  # sorted position of each (triangle, corner)
+    at[order] = np.arange(m)  # sorted position of each (triangle, corner)
     pred = np.empty(m, np.int64)
     pred[succ] = np.arange(m)
-    ta, pa = t_idx, pos
-    tb, pb = t_idx[succ], pos[succ]
-    # e is the corner after s in T_a ((pos+2)%3) and before s in T_b ((pos+1)%3)
-    e_in_b = at[tb * 3 + (pb + 1) % 3]
-    e_in_a = at[ta * 3 + (pa + 2) % 3]
+    fb = order[succ]
+    # e is the corner k + 2 of s in T_a and k + 1 of s in T_b
+    e_in_b = at[fb + np.where(fb % 3 == 2, -2, 1)]
+    e_in_a = at[order + np.where(order % 3 == 0, 2, -1)]
     j = joined
     ok_joined = (succ[e_in_b[j]] == e_in_a[j]).all() and joined[e_in_b[j]].all()
     o = ~joined

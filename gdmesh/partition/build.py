@@ -24,7 +24,7 @@ from scipy.spatial import cKDTree
 from gdmesh.errors import CertificateError, InputError
 from gdmesh.geometry.hull import disc_hull
 from gdmesh.geometry.sites import Sites, spatial_order
-from gdmesh.partition.assemble import (MAX_SITES, MERGE_RTOL, canonical_triples, close_clusters, triple_codes, site_channel_lists,
+from gdmesh.partition.assemble import (MAX_SITES, MERGE_RTOL, canonical_triples, close_clusters, rotation_codes, triple_codes, site_channel_lists,
                                        assemble_channels, assemble_triangles)
 from gdmesh.partition.certificate import certify
 from gdmesh.partition.model import Partition
@@ -320,6 +320,15 @@ def _sorted_counts(sorted_x):
     return sorted_x[start], np.diff(np.r_[start, len(sorted_x)])
 
 
+def _sorted_pairs(codes, corner, v):
+    """(codes, corner) pairs in sorted order; one packed sort (no permutation) where code * 4 + corner fits."""
+    if 4 * v ** 3 < 2 ** 63:
+        packed = np.sort(codes * 4 + corner)
+        return packed >> 2, packed & 3
+    o = np.lexsort((corner, codes))
+    return codes[o], corner[o]
+
+
 def _unconfirmed(sites, res, hull, focus=None) -> dict:
     """Discs whose vertices (or hull edges) their neighbours do not confirm: disc -> sites to add.
 
@@ -340,13 +349,9 @@ def _unconfirmed(sites, res, hull, focus=None) -> dict:
             mark[grow] = True
         rows = mark[vs].any(axis=1)
         vs, vx, vtie = vs[rows], vx[rows], vtie[rows]
-    tri = canonical_triples(vs)
-    codes = triple_codes(tri, v)
-    # which corner of the canonical triple found it; each disc corner must find it once
-    finder = vs[:, 0]
-    corner = np.argmax(tri == finder[:, None], axis=1)
-    o = np.lexsort((corner, codes))  # (code, corner) pairs, once each (codes * 3 would overflow)
-    c, k = codes[o], corner[o]
+    codes, corner = rotation_codes(vs, v)
+    # each disc corner of a vertex must find it (once or more)
+    c, k = _sorted_pairs(codes, corner, v)
     first = np.r_[True, (c[1:] != c[:-1]) | (k[1:] != k[:-1])] if len(c) else np.zeros(0, bool)
     keys, counts = _sorted_counts(c[first])
     key_sites = np.stack([keys // (v * v), (keys // v) % v, keys % v], 1)
@@ -357,8 +362,8 @@ def _unconfirmed(sites, res, hull, focus=None) -> dict:
     if len(tie_keys):
         # co-circular sites: the discs find different triples at one point; it is
         # confirmed when every disc of the polygon found some triple there
-        at = np.isin(codes, tie_keys)
-        ok_keys = _confirmed_polygons(sites, tri[at], vx[at], finder[at], codes[at])
+        at = np.flatnonzero(np.isin(codes, tie_keys))
+        ok_keys = _confirmed_polygons(sites, canonical_triples(vs[at]), vx[at], vs[at, 0], codes[at])
         short &= ~np.isin(keys, ok_keys)
     # a vertex not found by all its discs is wrong or missed: walk all of them again
     for kidx in np.flatnonzero(short):
