@@ -1086,6 +1086,15 @@ def test_group_sort_is_a_stable_lexsort(kind):
     assert np.array_equal(group_sort(np.repeat(g[:30], 100), key), np.lexsort((key, np.repeat(g[:30], 100))))
 
 
+def test_stable_argsort_packed_and_not():
+    from gdmesh.partition.assemble import stable_argsort
+
+    rng = np.random.default_rng(11)
+    for keys in (rng.integers(0, 50, 5000), rng.integers(0, 1 << 50, 5000), np.zeros(7, np.int64),
+                 rng.integers(-5, 5, 100), np.array([3])):
+        assert np.array_equal(stable_argsort(keys), np.argsort(keys, kind="stable"))
+
+
 def test_rotation_codes_match_canonical_triples():
     from gdmesh.partition.assemble import canonical_triples, rotation_codes, triple_codes
 

@@ -55,24 +55,26 @@ def partition_document(part, materials=None) -> dict:
             "certificate": part.certificate}
 
 
-def _npz_bytes(arrays: dict) -> bytes:
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED, allowZip64=True) as zf:
+def _write_npz(f, arrays: dict) -> None:
+    """An uncompressed .npz, deterministic (fixed member dates), streamed to the file ``f``."""
+    with zipfile.ZipFile(f, "w", zipfile.ZIP_STORED, allowZip64=True) as zf:
         for name, value in arrays.items():
             info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-            with zf.open(info, "w", force_zip64=True) as f:
-                np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
-    return buf.getvalue()
+            with zf.open(info, "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
 
 
 def write_partition(part, path: str, fmt: str | None = None, materials=None) -> None:
     """Write atomically as JSON or NPZ (from ``fmt`` or the suffix; stdout: JSON)."""
     fmt = (fmt or Path(path).suffix.lstrip(".") or "json").lower()
-    if fmt == "npz":
-        data = _npz_bytes(partition_arrays(part, materials))
-    elif fmt == "json":
-        data = (json.dumps(partition_document(part, materials), separators=(",", ":")) + "\n").encode()
-    else:
+    if fmt not in ("npz", "json"):
         raise ValueError(f"unknown partition format {fmt!r} (use .json or .npz)")
     with atomic_output(path) as f:
-        f.write(data)
+        if fmt == "json":
+            f.write((json.dumps(partition_document(part, materials), separators=(",", ":")) + "\n").encode())
+        elif path == "-":  # a pipe cannot seek: the archive is built in memory, the same bytes as a file's
+            buf = io.BytesIO()
+            _write_npz(buf, partition_arrays(part, materials))
+            f.write(buf.getvalue())
+        else:
+            _write_npz(f, partition_arrays(part, materials))

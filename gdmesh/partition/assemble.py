@@ -19,7 +19,7 @@ def site_channel_lists(channel_sites, v):
     """CSR (indptr, channels) of the channels of every site."""
     e = len(channel_sites)
     ends = np.concatenate([channel_sites[:, 0], channel_sites[:, 1]])
-    order = np.argsort(ends, kind="stable")
+    order = stable_argsort(ends)
     indptr = np.concatenate([[0], np.cumsum(np.bincount(ends, minlength=v))]).astype(np.int64)
     return indptr, np.concatenate([np.arange(e), np.arange(e)])[order].astype(np.int64)
 
@@ -69,6 +69,8 @@ def group_sort(group, key):
     group = np.asarray(group, np.int64)
     g_bits = max(int(group.max()).bit_length(), 1)
     i_bits = max((m - 1).bit_length(), 1)
+    if g_bits + i_bits > 63 or group.min() < 0:
+        return np.lexsort((key, group))
     q_bits = max(63 - g_bits - i_bits, 0)
     lo, hi = float(np.min(key)), float(np.max(key))
     scale = ((1 << q_bits) - 1) / (hi - lo) if hi > lo and np.isfinite(hi - lo) else 0.0
@@ -77,12 +79,28 @@ def group_sort(group, key):
     packed = np.sort((group << (q_bits + i_bits)) | (q << i_bits) | np.arange(m))
     order = packed & ((1 << i_bits) - 1)
     top = packed >> i_bits  # (group, q)
-    clash = np.flatnonzero(top[1:] == top[:-1])
-    if len(clash):
-        at = np.unique(np.concatenate([clash, clash + 1]))
-        sub = order[at]
-        order[at] = sub[np.lexsort((sub, key[sub], group[sub]))]
+    same = top[1:] == top[:-1]
+    if same.any():
+        # a run of equal (group, q) is in position order: right unless its keys differ
+        sk = np.asarray(key)[order]
+        run = np.concatenate([[0], np.cumsum(~same)])
+        bad = np.zeros(run[-1] + 1, bool)
+        bad[run[1:][same & (sk[1:] != sk[:-1])]] = True
+        at = np.flatnonzero(bad[run])
+        if len(at):
+            sub = order[at]
+            order[at] = sub[np.lexsort((sub, key[sub], group[sub]))]
     return order
+
+
+def stable_argsort(keys):
+    """np.argsort(keys, kind="stable") for non-negative integers, from one sort of packed words where they fit."""
+    m = len(keys)
+    keys = np.asarray(keys, np.int64)
+    i_bits = max((m - 1).bit_length(), 1)
+    if m < 2 or keys.min() < 0 or int(keys.max()).bit_length() + i_bits > 63:
+        return np.argsort(keys, kind="stable")
+    return np.sort((keys << i_bits) | np.arange(m)) & ((1 << i_bits) - 1)
 
 
 def close_clusters(points, tol):

@@ -24,7 +24,7 @@ from scipy.spatial import cKDTree
 from gdmesh.errors import CertificateError, InputError
 from gdmesh.geometry.hull import disc_hull
 from gdmesh.geometry.sites import Sites, spatial_order
-from gdmesh.partition.assemble import (MAX_SITES, MERGE_RTOL, canonical_triples, close_clusters, rotation_codes, triple_codes, site_channel_lists,
+from gdmesh.partition.assemble import (MAX_SITES, MERGE_RTOL, canonical_triples, close_clusters, group_sort, rotation_codes, triple_codes, site_channel_lists,
                                        assemble_channels, assemble_triangles)
 from gdmesh.partition.certificate import certify
 from gdmesh.partition.model import Partition
@@ -84,11 +84,12 @@ def _relabel(part, label, sites) -> Partition:
     ts = np.take_along_axis(ts, rot, axis=1)
     pts = np.take_along_axis(part.triangle_points, rot[..., None], axis=1)
     tch = np.take_along_axis(part.triangle_channels, rot, axis=1)
-    t_order = np.argsort(triple_codes(ts, v), kind="stable")
+    triple_codes(ts[:0], v)  # the overflow check: the order is by (ts0, ts1, ts2)
+    t_order = group_sort(ts[:, 0], ts[:, 1] * v + ts[:, 2])
     t_new = np.empty(len(t_order), np.int64)
     t_new[t_order] = np.arange(len(t_order))
     cs = label[part.channel_sites]
-    c_order = np.argsort(cs[:, 0] * v + cs[:, 1], kind="stable")
+    c_order = group_sort(cs[:, 0], cs[:, 1])
     c_new = np.empty(len(c_order), np.int64)
     c_new[c_order] = np.arange(len(c_order))
     ct = part.channel_triangles[c_order]
@@ -126,7 +127,8 @@ def _hull_neighbours(hull, n):
 
 
 def _candidates(tree, sites, discs, k, extra):
-    """The k nearest discs of each of ``discs`` (by centre), plus the extra columns.
+    """The k nearest discs of each of ``discs`` (by centre), plus the extra columns
+    (``extra[discs]``; in box mode the box sides that can matter).
 
     Returns (candidates (M, K) with -1 for none, bound (M,)): every disc that is
     not a candidate has a surface gap of at least ``bound``.
@@ -141,14 +143,12 @@ def _candidates(tree, sites, discs, k, extra):
             bound = np.full(len(discs), np.inf)
     else:
         cand, bound = np.zeros((len(discs), 0), np.int64), np.full(len(discs), np.inf)
-    extra = extra[discs]
-    if sites.box is not None and extra.shape[1]:
-        # a box side farther than any disc left out cannot matter either (its gap >= bound >= 2 reach)
-        side = extra - n
-        gap = (np.einsum("mk,mk->m", sites.centres[discs][:, None, :].repeat(side.shape[1], 1).reshape(-1, 2),
-                         sites.normals[side].reshape(-1, 2)).reshape(side.shape)
-               - sites.offsets[side] - sites.radii[discs][:, None])
-        extra = np.where(gap < bound[:, None], extra, -1)
+    if sites.box is not None:
+        # the box sides; one farther than any disc left out cannot matter (its gap >= bound >= 2 reach)
+        gap = sites.centres[discs] @ sites.normals.T - sites.offsets - sites.radii[discs][:, None]
+        extra = np.where(gap < bound[:, None], n + np.arange(len(sites.offsets)), -1)
+    else:
+        extra = extra[discs]
     return np.concatenate([cand, extra], axis=1), bound
 
 

@@ -179,15 +179,20 @@ def _walk_chunk(sites, discs, cand, hull_mode, max_steps):
             inv_rho = aj[:, None] + bj[:, None, 0] * ux + bj[:, None, 1] * uy
             # 1/rho at round-off level is a vertex at infinity (collinear equal discs), not a vertex
             usable &= inv_rho > 1e-10 * np.sqrt(bj[:, 0] ** 2 + bj[:, 1] ** 2)[:, None]
-            delta = np.where(usable, _ahead(np.arctan2(uy, ux), s[:, None]), np.inf)
-            if delta.shape[1] > 1:
-                two = np.argpartition(delta, 1, axis=1)[:, :2]
-                kk = two[:, 0]
-                d_best = delta[ar, kk]
-                tie = delta[ar, two[:, 1]] - d_best < TIE_TOL  # inf - inf: nothing ahead
+            # the first takeover ahead: ordered by a pseudo-angle (monotone in the angle from
+            # s - ANGLE_TOL, no arctan2 per candidate), the two first measured exactly
+            c0, s0 = np.cos(s - ANGLE_TOL)[:, None], np.sin(s - ANGLE_TOL)[:, None]
+            along, across = c0 * ux + s0 * uy, c0 * uy - s0 * ux
+            pseudo = np.where(along >= 0, np.where(across >= 0, across, 4.0 + across), 2.0 - across)
+            pseudo[~usable] = np.inf
+            kk = np.argmin(pseudo, axis=1)
+            d_best = np.where(np.isfinite(pseudo[ar, kk]), _ahead(np.arctan2(uy[ar, kk], ux[ar, kk]), s), np.inf)
+            if pseudo.shape[1] > 1:
+                pseudo[ar, kk] = np.inf
+                k2 = np.argmin(pseudo, axis=1)
+                d_two = np.where(np.isfinite(pseudo[ar, k2]), _ahead(np.arctan2(uy[ar, k2], ux[ar, k2]), s), np.inf)
+                tie = d_two - d_best < TIE_TOL  # inf - inf: nothing ahead
             else:
-                kk = np.zeros(nr, np.int64)
-                d_best = delta[:, 0]
                 tie = np.zeros(nr, bool)
             if hull_mode:
                 phi, w = positive_arc(aj, bj)
