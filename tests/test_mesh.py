@@ -240,6 +240,16 @@ def test_max_angle_subdivides():
     assert abs(r_f["inclusion_area"] - exact) < abs(r_c["inclusion_area"] - exact) / 50
 
 
+@pytest.mark.parametrize("shift", [0.0, 1e-16, -1e-16, 3e-16])
+def test_arcs_of_exactly_k_max_angles_are_k_parts(shift):
+    """A centred disc in a unit box has four 90 deg channel arcs: 3 parts at 30 deg, 12 in all,
+    whatever the last bit of the centre (the partition's round-off must not flip a ceil)."""
+    c = np.array([[0.5 + shift, 0.5 - shift]])
+    part = build_partition(c, np.array([0.3]), Box(0.0, 0.0, 1.0, 1.0))
+    mesh = build_mesh(part, 2, max_angle=np.radians(30))
+    assert mesh.stats["subdivisions"] == 12
+
+
 @pytest.mark.parametrize("deg", [30.0, 12.0])
 @pytest.mark.parametrize("name", ["fig1_700.csv", "fig4_bimodal.json", "touching.csv"])
 def test_no_arc_exceeds_the_max_angle(name, deg):

@@ -400,16 +400,18 @@ def check_structure(p, centres, radii, box, interior_samples=3, tol=1e-9, certif
     cen, rad, pts = p.triangle_center, p.triangle_radius, p.triangle_points
     if T:
         assert np.all(rad >= -tol * scale)
+        # a far circle (t ~ 1e8 on near-collinear hulls) is not representable closer than the ulp of its centre
+        slack = (tol * scale + 8 * np.spacing(np.abs(cen).max(axis=1) + rad))[:, None]
         d3 = site_distance(cen[:, None, :], ts, centres, radii, box)
-        err_t = float(np.max(np.abs(d3 - rad[:, None]))) / scale
-        assert err_t <= tol, f"triangle circle does not touch its sites ({err_t:.3g})"
+        err_t = float(np.max(np.abs(d3 - rad[:, None]) / slack))
+        assert err_t <= 1, f"triangle circle does not touch its sites ({err_t:.3g} of the tolerance)"
         on = np.abs(site_distance(pts, ts, centres, radii, box))
         assert on.max() <= on_tol, f"a triangle corner is off its site by {on.max():.3g}"
-        assert np.allclose(np.linalg.norm(pts - cen[:, None, :], axis=-1), rad[:, None], rtol=0, atol=tol * scale)
+        assert np.all(np.abs(np.linalg.norm(pts - cen[:, None, :], axis=-1) - rad[:, None]) <= slack)
         nearest = nearest_site_distance(cen, centres, radii, box)
         viol = float(np.max(rad - nearest)) / scale
         report["empty_violation"] = viol
-        assert viol <= tol, f"a site enters a triangle's circle by {viol:.3g} of the input size"
+        assert np.all(rad - nearest <= slack[:, 0]), f"a site enters a triangle's circle by {viol:.3g} of the input size"
         # counterclockwise: the sites in increasing angle around the circle
         u = pts - cen[:, None, :]
         ang = np.arctan2(u[..., 1], u[..., 0])

@@ -127,6 +127,12 @@ class _Group:
     site: np.ndarray  # (m,)
 
 
+def _ceil(x):
+    """ceil, with the 1e-9 slack the checks allow: an arc of exactly 3 x max_angle is 3 parts, whatever
+    its last bit (symmetric inputs must give symmetric meshes)."""
+    return np.ceil(np.asarray(x) / (1 + 1e-9))
+
+
 def _subdivisions(part, ch, s0, s1, max_angle, h=None):
     """Number of equal parts of s in [s0, s1] of channels ``ch`` so that no arc on site a
     (angle s) nor on disc b (angle of proj_b(x(s))) exceeds max_angle and, with ``h``, no
@@ -137,9 +143,9 @@ def _subdivisions(part, ch, s0, s1, max_angle, h=None):
     length = s1 - s0
     a, b = part.channel_sites[ch, 0], part.channel_sites[ch, 1]
     ra = np.where(a < nd, sites.radii[np.minimum(a, nd - 1)] if nd else 1.0, 1.0)
-    n = np.where(a < nd, np.ceil(length / max_angle), 1.0)
+    n = np.where(a < nd, _ceil(length / max_angle), 1.0)
     if h is not None:
-        n = np.maximum(n, np.ceil(length * ra / h))  # s is the angle on a disc, the length on a side
+        n = np.maximum(n, _ceil(length * ra / h))  # s is the angle on a disc, the length on a side
     bdisc = b < nd
     rb = np.where(bdisc, sites.radii[np.minimum(b, nd - 1)] if nd else 1.0, 1.0)
 
@@ -163,7 +169,7 @@ def _subdivisions(part, ch, s0, s1, max_angle, h=None):
     if len(idx):
         t = np.broadcast_to(np.linspace(0.0, 1.0, SAMPLES + 1), (len(idx), SAMPLES + 1))
         ang, ln = b_sides(idx, t)
-        n[idx] = np.maximum(n[idx], np.ceil(need(ang, ln).max(axis=1) * SAMPLES))
+        n[idx] = np.maximum(n[idx], _ceil(need(ang, ln).max(axis=1) * SAMPLES))
     n = np.maximum(n, 1).astype(np.int64)
     for _ in range(8):  # the actual sides at the chosen points
         if not len(idx):
@@ -983,9 +989,9 @@ def _hull_arcs(part, he_e, he_end, he_pb, he_label, centre_id, max_angle, h, nex
     gl = np.array([o[2] for o in out])
     vs = np.array([o[3] for o in out], np.int64)
     vf = np.array([o[4] for o in out], np.int64)
-    n = np.ceil(gl / max_angle)
+    n = _ceil(gl / max_angle)
     if h is not None:
-        n = np.maximum(n, np.ceil(gl * sites.radii[gd] / h))
+        n = np.maximum(n, _ceil(gl * sites.radii[gd] / h))
     n = np.maximum(n, 1).astype(np.int64)
     m = int(n.sum())
     g = np.repeat(np.arange(len(gd)), n)

@@ -160,37 +160,38 @@ def _walk_chunk(sites, discs, cand, hull_mode, max_steps):
             nr = len(rows)
             ar = np.arange(nr)
             s, sl = angle[rows], slot[rows]
-            A, B = a[rows], b[rows]
+            A, B = (a, b) if nr == m else (a[rows], b[rows])  # no copy while every row walks
             aj, bj = A[ar, sl], B[ar, sl]
-            dbx = B[..., 0] - bj[:, None, 0]
-            dby = B[..., 1] - bj[:, None, 1]
+            # in the frame of s' = s - ANGLE_TOL: there the angle ahead is the angle itself
+            cs, sn = np.cos(s - ANGLE_TOL), np.sin(s - ANGLE_TOL)
+            bjx, bjy = cs * bj[:, 0] + sn * bj[:, 1], cs * bj[:, 1] - sn * bj[:, 0]
+            dbx = cs[:, None] * B[..., 0] + sn[:, None] * B[..., 1] - bjx[:, None]
+            dby = cs[:, None] * B[..., 1] - sn[:, None] * B[..., 0] - bjy[:, None]
             ndb2 = dbx * dbx + dby * dby
-            da = aj[:, None] - A
-            # takeover exists where |a_j - a_k| <= |b_k - b_j|
-            usable = da * da <= ndb2 * (1.0 + 2e-12)
-            usable &= ndb2 > 0
-            usable[ar, sl] = False
             inv = 1.0 / np.sqrt(ndb2)
-            cosw = np.clip(np.where(usable, da * inv, 1.0), -1.0, 1.0)
+            # takeover exists where |a_j - a_k| <= |b_k - b_j| (never for k = j: 0 * inf)
+            cosw = (aj[:, None] - A) * inv
+            usable = np.abs(cosw) <= 1.0 + 1e-12
+            usable[ar, sl] = False
+            cosw = np.clip(cosw, -1.0, 1.0)
             sinw = np.sqrt(1.0 - cosw * cosw) * inv
             cosw *= inv
             # u at the takeover: (b_k - b_j) / |.| rotated clockwise by w
             ux, uy = cosw * dbx + sinw * dby, cosw * dby - sinw * dbx
-            inv_rho = aj[:, None] + bj[:, None, 0] * ux + bj[:, None, 1] * uy
+            inv_rho = aj[:, None] + bjx[:, None] * ux + bjy[:, None] * uy
             # 1/rho at round-off level is a vertex at infinity (collinear equal discs), not a vertex
-            usable &= inv_rho > 1e-10 * np.sqrt(bj[:, 0] ** 2 + bj[:, 1] ** 2)[:, None]
-            # the first takeover ahead: ordered by a pseudo-angle (monotone in the angle from
-            # s - ANGLE_TOL, no arctan2 per candidate), the two first measured exactly
-            c0, s0 = np.cos(s - ANGLE_TOL)[:, None], np.sin(s - ANGLE_TOL)[:, None]
-            along, across = c0 * ux + s0 * uy, c0 * uy - s0 * ux
-            pseudo = np.where(along >= 0, np.where(across >= 0, across, 4.0 + across), 2.0 - across)
-            pseudo[~usable] = np.inf
+            usable &= inv_rho > 1e-10 * np.sqrt(bjx * bjx + bjy * bjy)[:, None]
+            # the first takeover ahead: ordered by a pseudo-angle (monotone in the angle,
+            # no arctan2 per candidate), the two first measured exactly
+            pseudo = np.where(usable, np.where(ux >= 0, np.where(uy >= 0, uy, 4.0 + uy), 2.0 - uy), np.inf)
             kk = np.argmin(pseudo, axis=1)
-            d_best = np.where(np.isfinite(pseudo[ar, kk]), _ahead(np.arctan2(uy[ar, kk], ux[ar, kk]), s), np.inf)
+            ukx, uky = ux[ar, kk], uy[ar, kk]
+            d_best = np.where(np.isfinite(pseudo[ar, kk]), np.mod(np.arctan2(uky, ukx), TWO_PI) - ANGLE_TOL, np.inf)
             if pseudo.shape[1] > 1:
                 pseudo[ar, kk] = np.inf
                 k2 = np.argmin(pseudo, axis=1)
-                d_two = np.where(np.isfinite(pseudo[ar, k2]), _ahead(np.arctan2(uy[ar, k2], ux[ar, k2]), s), np.inf)
+                d_two = np.where(np.isfinite(pseudo[ar, k2]),
+                                 np.mod(np.arctan2(uy[ar, k2], ux[ar, k2]), TWO_PI) - ANGLE_TOL, np.inf)
                 tie = d_two - d_best < TIE_TOL  # inf - inf: nothing ahead
             else:
                 tie = np.zeros(nr, bool)
@@ -206,7 +207,8 @@ def _walk_chunk(sites, discs, cand, hull_mode, max_steps):
             vtx = ~to_inf & finite & (acc[rows] + d_best <= TWO_PI)
             sel = np.flatnonzero(vtx)
             if len(sel):
-                u = np.stack([ux[sel, kk[sel]], uy[sel, kk[sel]]], 1)
+                c_, s_ = cs[sel], sn[sel]  # back from the frame of s'
+                u = np.stack([c_ * ukx[sel] - s_ * uky[sel], s_ * ukx[sel] + c_ * uky[sel]], 1)
                 rho = 1.0 / inv_rho[sel, kk[sel]]
                 i = discs[rows[sel]]
                 out_v.append((np.stack([i, cand[rows[sel], sl[sel]], cand[rows[sel], kk[sel]]], 1),
