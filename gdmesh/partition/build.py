@@ -17,6 +17,7 @@ checks the result globally, and a fast result it refuses is redone exactly.
 from __future__ import annotations
 
 import logging
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -67,11 +68,18 @@ def _build(centres, radii, box, check, fast) -> Partition:
     ch = assemble_channels(sites, tri, hull, events, label)
     consistent = ch.pop("consistent")
     part = Partition(sites=sites, **tri, **ch, site_channels_indptr=None, site_channels=None)  # _relabel's
-    if check:
-        part.certificate = certify(part, hull, consistent)
-        if not part.certificate["ok"]:
-            raise CertificateError("the partition failed its certificate: " + part.certificate["failures"][0])
-    return _relabel(part, label, Sites.build(centres, radii, box))
+    if not check:
+        return _relabel(part, label, Sites.build(centres, radii, box))
+    # the certificate reads the partition while it is relabelled (its KD queries and
+    # ufuncs release the GIL): 1.4x on the two at 10^6 discs
+    with ThreadPoolExecutor(1) as pool:
+        job = pool.submit(certify, part, hull, consistent)
+        out = _relabel(part, label, Sites.build(centres, radii, box))
+        certificate = job.result()
+    if not certificate["ok"]:
+        raise CertificateError("the partition failed its certificate: " + certificate["failures"][0])
+    out.certificate = certificate
+    return out
 
 
 def _relabel(part, label, sites) -> Partition:

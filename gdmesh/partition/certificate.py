@@ -11,6 +11,8 @@
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -118,10 +120,12 @@ def certify(part, hull, consistent: bool) -> dict:
         failures.append(f"Euler: V - E + T = {V - E + T}, expected 1")
     if 3 * T + h != 2 * E:
         failures.append(f"Euler: 3T + h = {3 * T + h} but 2E = {2 * E}")
-    worst = worst_empty_violation(part)
+    with ThreadPoolExecutor(1) as pool:  # independent checks; the KD queries release the GIL
+        job = pool.submit(worst_empty_violation, part)
+        ch_area = channel_areas(part)
+        worst = job.result()
     if worst > EMPTY_RTOL:
         failures.append(f"a triangle's circle is not empty (a site reaches {worst:.3g} of the input size inside)")
-    ch_area = channel_areas(part)
     tri_area = triangle_areas(part)
     total = float(np.pi * np.sum(part.sites.radii ** 2) + tri_area.sum() + ch_area.sum())
     dom = domain_area(part, hull)
