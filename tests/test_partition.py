@@ -925,7 +925,8 @@ def _same_partition(p, q):
         if f.name in ("sites", "certificate"):
             continue
         if a.dtype.kind == "f":
-            assert np.allclose(a, b, rtol=0, atol=1e-12 * p.sites.scale), f.name
+            # far hull circles (t ~ 1e2 x the input) are computed by other candidate sets: relative round-off
+            assert np.allclose(a, b, rtol=1e-12, atol=1e-12 * p.sites.scale), f.name
         else:
             assert np.array_equal(a, b), f.name
 

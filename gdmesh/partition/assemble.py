@@ -145,6 +145,25 @@ def _touch_angle(sites, x, site):
     return np.arctan2(u[..., 1], u[..., 0])
 
 
+def _plain_vertices(triples, ties, v):
+    """The rows that are their vertex's one plain row (a bool per row): found by the
+    vertex's smallest site (so the row is its canonical triple), at no co-circular tie in
+    any finder's walk, not found twice. The walks confirmed every vertex by all its discs,
+    so these need no grouping; ties and repeats are grouped by their triple code."""
+    own = np.flatnonzero((triples[:, 0] < triples[:, 1]) & (triples[:, 0] < triples[:, 2]))
+    codes = triple_codes(triples[own], v)
+    plain = np.ones(len(own), bool)
+    if ties.any():
+        plain &= ~np.isin(codes, rotation_codes(triples[ties], v)[0])
+    srt = np.sort(codes)
+    repeated = srt[1:][srt[1:] == srt[:-1]]
+    if len(repeated):
+        plain &= ~np.isin(codes, repeated)
+    mask = np.zeros(len(triples), bool)
+    mask[own[plain]] = True
+    return mask
+
+
 def assemble_triangles(sites, res, label) -> dict:
     v = sites.n_sites
     triples, xs, ts = res.vertex_sites, res.vertex_x, res.vertex_t
@@ -154,6 +173,10 @@ def assemble_triangles(sites, res, label) -> dict:
     ties = res.vertex_tie
     if sites.box is not None:
         ties = np.concatenate([ties, np.ones(len(s3), bool)])  # cheap: at most four
+    plain = _plain_vertices(triples, ties, v)
+    plain_s, plain_x, plain_t = triples[plain], xs[plain], ts[plain]
+    rest = ~plain & (ties | (triples[:, 0] < triples[:, 1]) & (triples[:, 0] < triples[:, 2]))
+    triples, xs, ts, ties = triples[rest], xs[rest], ts[rest], ties[rest]
     tri = canonical_triples(triples)
     codes = triple_codes(tri, v)
     order = np.argsort(codes, kind="stable")
@@ -197,6 +220,8 @@ def assemble_triangles(sites, res, label) -> dict:
             if len(poly) > 3:  # a split polygon: its id is its place in split_lists
                 split_lists.append(poly)
         tsites, centre, radius, split = (np.concatenate(a) for a in (new_s, new_c, new_r, new_split))
+    tsites, centre = np.concatenate([plain_s, tsites.reshape(-1, 3)]), np.concatenate([plain_x, centre.reshape(-1, 2)])
+    radius, split = np.concatenate([plain_t, radius]), np.concatenate([np.full(len(plain_s), -1), split])
     points = sites.project(centre[:, None, :], tsites)
     indptr = np.concatenate([[0], np.cumsum([len(p) for p in split_lists])]).astype(np.int64)
     flat = np.concatenate(split_lists).astype(np.int64) if split_lists else np.zeros(0, np.int64)
