@@ -164,8 +164,7 @@ def _plain_vertices(triples, ties, v):
     return mask
 
 
-def assemble_triangles(sites, res) -> dict:
-    """Triangles in input site numbers, each starting at its smallest site, sorted by their sites."""
+def assemble_triangles(sites, res, label) -> dict:
     v = sites.n_sites
     triples, xs, ts = res.vertex_sites, res.vertex_x, res.vertex_t
     if sites.box is not None:
@@ -212,7 +211,7 @@ def assemble_triangles(sites, res) -> dict:
             r = radius[members].mean()
             ang = _touch_angle(sites, np.broadcast_to(c, (len(poly), 2)), poly)
             poly = poly[np.argsort(ang)]
-            poly = np.roll(poly, -int(np.argmin(poly)))  # fan from the smallest input index
+            poly = np.roll(poly, -int(np.argmin(label[poly])))  # fan from the smallest input index
             fan = np.stack([np.full(len(poly) - 2, poly[0]), poly[1:-1], poly[2:]], 1)
             new_s.append(fan)
             new_c.append(np.broadcast_to(c, (len(fan), 2)))
@@ -223,8 +222,6 @@ def assemble_triangles(sites, res) -> dict:
         tsites, centre, radius, split = (np.concatenate(a) for a in (new_s, new_c, new_r, new_split))
     tsites, centre = np.concatenate([plain_s, tsites.reshape(-1, 3)]), np.concatenate([plain_x, centre.reshape(-1, 2)])
     radius, split = np.concatenate([plain_t, radius]), np.concatenate([np.full(len(plain_s), -1), split])
-    order = group_sort(tsites[:, 0], tsites[:, 1] * v + tsites[:, 2])  # the documented order, by (i, j, k)
-    tsites, centre, radius, split = tsites[order], centre[order], radius[order], split[order]
     points = sites.project(centre[:, None, :], tsites)
     indptr = np.concatenate([[0], np.cumsum([len(p) for p in split_lists])]).astype(np.int64)
     flat = np.concatenate(split_lists).astype(np.int64) if split_lists else np.zeros(0, np.int64)
@@ -235,14 +232,13 @@ def assemble_triangles(sites, res) -> dict:
 
 # ---------------------------------------------------------------- channels
 
-def _preferred(a, b, n):
-    """The channel is kept from site a if a is its first site: discs before sides, then smaller index."""
+def _preferred(a, b, n, label):
+    """The channel is kept from site a if a is its first site: discs before sides, then smaller input index."""
     a_disc, b_disc = a < n, b < n
-    return (a_disc & ~b_disc) | ((a_disc == b_disc) & (a < b))
+    return (a_disc & ~b_disc) | ((a_disc == b_disc) & (label[a] < label[b]))
 
 
-def assemble_channels(sites, tri, hull, events) -> dict:
-    """Channels in input site numbers, sorted by their sites (a, b)."""
+def assemble_channels(sites, tri, hull, events, label) -> dict:
     n = sites.n_discs
     ts, pts, cen = tri["triangle_sites"], tri["triangle_points"], tri["triangle_center"]
     T = len(ts)
@@ -263,7 +259,7 @@ def assemble_channels(sites, tri, hull, events) -> dict:
         tie = np.mod(np.arctan2(u_prev[:, 1], u_prev[:, 0]) - np.arctan2(u_self[:, 1], u_self[:, 0]), TWO_PI)
         order[run] = sub[np.lexsort((tie, param[sub], site[sub]))]
     site, prev, nxt, param = site[order], prev[order], nxt[order], param[order]
-    t_idx = order // 3
+    t_idx, pos = order // 3, order % 3
     m = len(site)
     start = np.flatnonzero(np.r_[True, site[1:] != site[:-1]]) if m else np.zeros(0, np.int64)
     size = np.diff(np.r_[start, m]).astype(np.int64)
@@ -284,13 +280,14 @@ def assemble_channels(sites, tri, hull, events) -> dict:
         return np.where(a < n, lo + np.mod(hi - lo, TWO_PI), hi)
 
     # finite channels, from their preferred site: a at corner p of t0 (b after it), at p' of t1 (b before it)
-    j = np.flatnonzero(joined & _preferred(site, nxt, n))
+    j = np.flatnonzero(joined & _preferred(site, nxt, n, label))
     sj = succ[j]
     f0, f1 = order[j], order[sj]  # flat (triangle, corner) of a at both ends
     fin_t0, fin_t1 = f0 // 3, f1 // 3
     fin_range = np.stack([param[j], extent(site[j], param[j], param[sj])], 1)
     b0 = f0 + np.where(f0 % 3 == 0, 2, -1)  # the corner before a's in t0
     b1 = f1 + np.where(f1 % 3 == 2, -2, 1)  # the corner after a's in t1
+    fin_corners = np.stack([touch[f0], touch[f1], touch[b1], touch[b0]], 1)
     fin_slots = np.concatenate([b0, f1])  # triangle sides (3 t + k: corners k, k + 1) they end at
     fin_sites = np.stack([site[j], nxt[j]], 1)
     # an open end: a hull end (discs) or a box corner (sides)
@@ -314,7 +311,7 @@ def assemble_channels(sites, tri, hull, events) -> dict:
     rows = [(a, e, t_idx[o], np.full(len(o), -1), alpha_o, beta_o),
             (a, p_, np.full(len(o), -1), t_idx[succ[o]], alpha_i, beta_i)]  # (a, b, t0, t1, alpha, beta)
     ca, cb, c0, c1, al, be = (np.concatenate(x) for x in zip(*rows))
-    mine = _preferred(ca, cb, n)
+    mine = _preferred(ca, cb, n, label)
     agree = _twins_agree(order, succ, joined)
     ca, cb, c0, c1, al, be = ca[mine], cb[mine], c0[mine], c1[mine], al[mine], be[mine]
     # channels with no triangle at all: both ends on the hull (collinear discs, N = 2)
@@ -330,7 +327,7 @@ def assemble_channels(sites, tri, hull, events) -> dict:
             agree = False
         fa = np.repeat(pairs[:, 0], cnt // 2)
         fb = np.repeat(pairs[:, 1], cnt // 2)
-        swap = fa > fb  # the first site is the smaller index
+        swap = label[fa] > label[fb]  # the first site is the smaller input index
         fa, fb = np.where(swap, fb, fa), np.where(swap, fa, fb)
         if len(fa):
             phi, w = positive_arc(*sinusoids(sites, fa, fb))
@@ -339,19 +336,9 @@ def assemble_channels(sites, tri, hull, events) -> dict:
             al, be = np.concatenate([al, phi - w]), np.concatenate([be, phi + w])
     F = len(j)
     channel_sites = np.concatenate([fin_sites, np.stack([ca, cb], 1)]).astype(np.int64)
-    order = group_sort(channel_sites[:, 0], channel_sites[:, 1])  # the documented order, by (a, b)
-    new = np.empty(len(order), np.int64)
-    new[order] = np.arange(len(order))
-    channel_sites = channel_sites[order]
-    channel_triangles = np.concatenate([np.stack([fin_t0, fin_t1], 1), np.stack([c0, c1], 1)]).astype(np.int64)[order]
-    channel_range = np.concatenate([fin_range, np.stack([al, be], 1)])[order]
-    # corners gathered straight into that order: at triangle ends the touching points, open ends evaluated
-    corners = np.empty((len(order), 4, 2))
-    q = np.flatnonzero(order < F)
-    src = order[q]
-    corners[q] = np.stack([touch[f0[src]], touch[f1[src]], touch[b1[src]], touch[b0[src]]], 1)
-    q = np.flatnonzero(order >= F)
-    corners[q] = _channel_corners(sites, ts, pts, ca, cb, c0, c1, al, be)[order[q] - F]
+    channel_triangles = np.concatenate([np.stack([fin_t0, fin_t1], 1), np.stack([c0, c1], 1)]).astype(np.int64)
+    channel_range = np.concatenate([fin_range, np.stack([al, be], 1)])
+    corners = np.concatenate([fin_corners, _channel_corners(sites, ts, pts, ca, cb, c0, c1, al, be)])
     # which side of each end triangle a channel is
     slots = [fin_slots]
     for end in (c0, c1):
@@ -364,7 +351,7 @@ def assemble_channels(sites, tri, hull, events) -> dict:
     owner = np.concatenate([np.arange(F), np.arange(F), F + np.flatnonzero(c0 >= 0), F + np.flatnonzero(c1 >= 0)])
     slots = np.concatenate(slots)
     tri_ch = np.full(3 * T, -1, np.int64)
-    tri_ch[slots] = new[owner]
+    tri_ch[slots] = owner
     claimed_twice = bool(len(slots)) and int(np.bincount(slots, minlength=3 * T).max()) > 1
     consistent = bool(agree and not claimed_twice)
     return dict(channel_sites=channel_sites, channel_triangles=channel_triangles,

@@ -17,15 +17,16 @@ checks the result globally, and a fast result it refuses is redone exactly.
 from __future__ import annotations
 
 import logging
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from gdmesh.errors import CertificateError, InputError
-from gdmesh.geometry.hull import DiscHull, disc_hull
+from gdmesh.geometry.hull import disc_hull
 from gdmesh.geometry.sites import Sites, spatial_order
-from gdmesh.partition.assemble import (MAX_SITES, MERGE_RTOL, assemble_channels, assemble_triangles, canonical_triples,
-                                       close_clusters, rotation_codes, site_channel_lists)
+from gdmesh.partition.assemble import (MAX_SITES, MERGE_RTOL, canonical_triples, close_clusters, group_sort, rotation_codes, triple_codes, site_channel_lists,
+                                       assemble_channels, assemble_triangles)
 from gdmesh.partition.certificate import certify
 from gdmesh.partition.model import Partition
 from gdmesh.partition.walk import WalkResult, walk
@@ -37,8 +38,8 @@ log = logging.getLogger("gdmesh")
 def build_partition(centres, radii, box=None, check: bool = True) -> Partition:
     """The generalized Delaunay partition of discs in ``box`` (a Box) or their hull.
 
-    The walks run on the discs in a space-filling-curve order (neighbours close
-    in memory, as CGAL's spatial sort does); the assembly is in input numbers.
+    The work runs on the discs in a space-filling-curve order (neighbours close
+    in memory, as CGAL's spatial sort does); the result refers to the input order.
     First with the fast completeness test for far-reaching cells (their vertices'
     circles, see _walk_rounds); if that result fails its certificate, again with
     the exact one (every disc within twice a cell's reach).
@@ -58,25 +59,61 @@ def build_partition(centres, radii, box=None, check: bool = True) -> Partition:
 
 def _build(centres, radii, box, check, fast) -> Partition:
     centres, radii = np.asarray(centres, float).reshape(-1, 2), np.asarray(radii, float).reshape(-1)
-    # the walks run on the discs in a space-filling-curve order (neighbours near in memory);
-    # their events are then renumbered, and the partition is assembled in input numbers
     order = spatial_order(centres)
-    walk_sites = Sites.build(centres[order], radii[order], box)
-    label = np.concatenate([order, len(radii) + np.arange(len(walk_sites.offsets))])  # walk -> input site
-    walk_hull = None if box is not None else disc_hull(walk_sites.centres, walk_sites.radii)
-    events = vertex_events(walk_sites, walk_hull, fast).relabelled(label)
-    sites = Sites.build(centres, radii, box)
-    hull = None if walk_hull is None else DiscHull(label[walk_hull.sites], walk_hull.theta)
-    tri = assemble_triangles(sites, events)
-    ch = assemble_channels(sites, tri, hull, events)
+    sites = Sites.build(centres[order], radii[order], box)
+    label = np.concatenate([order, len(radii) + np.arange(len(sites.offsets))])  # internal -> input site
+    hull = None if box is not None else disc_hull(sites.centres, sites.radii)
+    events = vertex_events(sites, hull, fast)
+    tri = assemble_triangles(sites, events, label)
+    ch = assemble_channels(sites, tri, hull, events, label)
     consistent = ch.pop("consistent")
-    indptr, site_ch = site_channel_lists(ch["channel_sites"], sites.n_sites)
-    part = Partition(sites=sites, **tri, **ch, site_channels_indptr=indptr, site_channels=site_ch)
-    if check:
-        part.certificate = certify(part, hull, consistent)
-        if not part.certificate["ok"]:
-            raise CertificateError("the partition failed its certificate: " + part.certificate["failures"][0])
-    return part
+    part = Partition(sites=sites, **tri, **ch, site_channels_indptr=None, site_channels=None)  # _relabel's
+    if not check:
+        return _relabel(part, label, Sites.build(centres, radii, box))
+    # the certificate reads the partition while it is relabelled (its KD queries and
+    # ufuncs release the GIL): 1.4x on the two at 10^6 discs
+    with ThreadPoolExecutor(1) as pool:
+        job = pool.submit(certify, part, hull, consistent)
+        out = _relabel(part, label, Sites.build(centres, radii, box))
+        certificate = job.result()
+    if not certificate["ok"]:
+        raise CertificateError("the partition failed its certificate: " + certificate["failures"][0])
+    out.certificate = certificate
+    return out
+
+
+def _relabel(part, label, sites) -> Partition:
+    """The partition in input site numbers, in its documented order: triangles
+    rotated to start at their smallest site and sorted by their sites, channels
+    sorted by their sites."""
+    v = sites.n_sites
+    ts = label[part.triangle_sites]
+    rot = (np.argmin(ts, axis=1)[:, None] + np.arange(3)) % 3
+    ts = np.take_along_axis(ts, rot, axis=1)
+    pts = np.take_along_axis(part.triangle_points, rot[..., None], axis=1)
+    tch = np.take_along_axis(part.triangle_channels, rot, axis=1)
+    triple_codes(ts[:0], v)  # the overflow check: the order is by (ts0, ts1, ts2)
+    t_order = group_sort(ts[:, 0], ts[:, 1] * v + ts[:, 2])
+    t_new = np.empty(len(t_order), np.int64)
+    t_new[t_order] = np.arange(len(t_order))
+    cs = label[part.channel_sites]
+    c_order = group_sort(cs[:, 0], cs[:, 1])
+    c_new = np.empty(len(c_order), np.int64)
+    c_new[c_order] = np.arange(len(c_order))
+    ct = part.channel_triangles[c_order]
+    ct = np.where(ct >= 0, np.r_[t_new, -1][ct], -1)  # (-1 stays -1; no triangles at all is fine)
+    cs = cs[c_order]
+    tch = tch[t_order]
+    tch = np.where(tch >= 0, np.r_[c_new, -1][tch], -1)
+    indptr, site_ch = site_channel_lists(cs, v)
+    return Partition(
+        sites=sites, triangle_sites=ts[t_order], triangle_points=pts[t_order],
+        triangle_center=part.triangle_center[t_order], triangle_radius=part.triangle_radius[t_order],
+        triangle_split=part.triangle_split[t_order], channel_sites=cs, channel_triangles=ct,
+        channel_range=part.channel_range[c_order], channel_corners=part.channel_corners[c_order],
+        triangle_channels=tch, site_channels_indptr=indptr, site_channels=site_ch,
+        split_sites_indptr=part.split_sites_indptr, split_sites=label[part.split_sites],
+        certificate=part.certificate)
 
 
 # ---------------------------------------------------------------- vertices

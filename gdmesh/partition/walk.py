@@ -68,11 +68,6 @@ class WalkResult:
     def concat(cls, parts) -> "WalkResult":
         return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in cls.__dataclass_fields__))
 
-    def relabelled(self, label) -> "WalkResult":
-        """The same events with site k called label[k]."""
-        return WalkResult(label[self.vertex_sites], self.vertex_x, self.vertex_t, self.vertex_tie,
-                          label[self.hull_sites], self.hull_angle, self.hull_kind, label[self.failed_discs])
-
     def without(self, discs_mask) -> "WalkResult":
         """The events of the discs not in ``discs_mask`` (a bool per disc)."""
         keep_v, keep_h = ~discs_mask[self.vertex_sites[:, 0]], ~discs_mask[self.hull_sites[:, 0]]
