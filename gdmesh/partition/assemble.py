@@ -259,7 +259,7 @@ def assemble_channels(sites, tri, hull, events, label) -> dict:
         tie = np.mod(np.arctan2(u_prev[:, 1], u_prev[:, 0]) - np.arctan2(u_self[:, 1], u_self[:, 0]), TWO_PI)
         order[run] = sub[np.lexsort((tie, param[sub], site[sub]))]
     site, prev, nxt, param = site[order], prev[order], nxt[order], param[order]
-    t_idx, pos = order // 3, order % 3
+    t_idx = order // 3
     m = len(site)
     start = np.flatnonzero(np.r_[True, site[1:] != site[:-1]]) if m else np.zeros(0, np.int64)
     size = np.diff(np.r_[start, m]).astype(np.int64)

@@ -25,8 +25,8 @@ from scipy.spatial import cKDTree
 from gdmesh.errors import CertificateError, InputError
 from gdmesh.geometry.hull import disc_hull
 from gdmesh.geometry.sites import Sites, spatial_order
-from gdmesh.partition.assemble import (MAX_SITES, MERGE_RTOL, canonical_triples, close_clusters, group_sort, rotation_codes, triple_codes, site_channel_lists,
-                                       assemble_channels, assemble_triangles)
+from gdmesh.partition.assemble import (MAX_SITES, MERGE_RTOL, assemble_channels, assemble_triangles, canonical_triples,
+                                       close_clusters, group_sort, rotation_codes, site_channel_lists, triple_codes)
 from gdmesh.partition.certificate import certify
 from gdmesh.partition.model import Partition
 from gdmesh.partition.walk import WalkResult, walk
