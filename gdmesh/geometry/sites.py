@@ -14,6 +14,7 @@ does on a disc.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -49,9 +50,9 @@ class Sites:
     def n_sites(self) -> int:
         return len(self.radii) + len(self.offsets)
 
-    @property
+    @cached_property
     def scale(self) -> float:
-        """Size of the input, for absolute tolerances."""
+        """Size of the input, for absolute tolerances (computed once: the partition asks often)."""
         lo = (self.centres - self.radii[:, None]).min(axis=0)
         hi = (self.centres + self.radii[:, None]).max(axis=0)
         size = float(np.max(hi - lo))

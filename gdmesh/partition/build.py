@@ -213,7 +213,7 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
     else:
         extra = _hull_neighbours(hull, n)
     todo = np.arange(n)
-    res = None
+    events = _Events()
     required: dict = {}
     reach_all = np.zeros(n)
     violators: dict = {}  # disc -> sites that reach into its vertices' circles (kept as candidates)
@@ -235,12 +235,9 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
                 cand = np.concatenate([cand, _pad([sorted(required.get(int(d), ())) for d in todo[rows]])], axis=1)
             parts.append(_walk_compact(sites, todo[rows], cand, hull_mode=hull is not None))
         new = WalkResult.concat(parts)
-        if res is None:
-            res = new
-        else:
-            redo = np.zeros(n, bool)
-            redo[todo] = True
-            res = WalkResult.concat([res.without(redo), new])
+        redo = np.zeros(n, bool)
+        redo[todo] = True
+        events.replace(redo, new)
         reach = np.zeros(n)
         np.maximum.at(reach, new.vertex_sites[:, 0], new.vertex_t)
         reach_all[todo] = reach[todo]
@@ -258,14 +255,14 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
         again = np.zeros(n, bool)
         again[todo[unsure]] = True
         again[new.failed_discs] = True
-        required = _unconfirmed(sites, res, hull, focus=None if round_ == 0 else todo)
+        required = _unconfirmed(sites, events.focused(None if round_ == 0 else todo, sites.n_sites), hull)
         again[list(required)] = True
         log.debug("partition: round %d: %d unsure, %d failed, %d unconfirmed", round_, int(unsure.sum()),
                   len(new.failed_discs), len(required))
         for d, vs in violators.items():
             required.setdefault(d, set()).update(vs)
         if not again.any():
-            return res
+            return events.focused(None, sites.n_sites)
         if round_ == len(rounds) - 1:
             break
         todo = np.flatnonzero(again)
@@ -280,6 +277,44 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
         log.debug("partition: %d cells walked again with %s", len(todo),
                   f"their {nxt} nearest discs" if nxt else "every disc within twice their reach")
     raise CertificateError("the boundary walks did not settle (inconsistent vertices remain)")
+
+
+class _Events:
+    """The walks' events so far: each round's result, less the rows of the discs walked
+    again since. Rounds after the first redo a few cells: their rows are masked out,
+    not copied out of the first round's millions."""
+
+    def __init__(self):
+        self.parts, self.live = [], []  # WalkResult; (vertex, hull, failed) masks
+
+    def replace(self, redo, new: WalkResult) -> None:
+        """``new`` holds the events of the discs ``redo`` (a bool per disc) from now on."""
+        for p, (lv, lh, lf) in zip(self.parts, self.live):
+            lv &= ~redo[p.vertex_sites[:, 0]]
+            lh &= ~redo[p.hull_sites[:, 0]]
+            lf &= ~redo[p.failed_discs]
+        self.parts.append(new)
+        self.live.append(tuple(np.ones(len(x), bool) for x in (new.vertex_t, new.hull_angle, new.failed_discs)))
+
+    def focused(self, focus, v) -> WalkResult:
+        """The live events; with ``focus`` (discs) only the vertices with one of them (and all hull
+        events), the focus grown along co-circular vertices (a polygon is judged whole)."""
+        keep = [lv for lv, _, _ in self.live]
+        if focus is not None:
+            mark = np.zeros(v, bool)
+            mark[focus] = True
+            ties = np.concatenate([p.vertex_sites[lv & p.vertex_tie] for p, (lv, _, _) in zip(self.parts, self.live)])
+            while True:
+                grow = ties[mark[ties].any(axis=1)].reshape(-1)
+                grow = grow[~mark[grow]]
+                if not len(grow):
+                    break
+                mark[grow] = True
+            keep = [k & mark[p.vertex_sites].any(axis=1) for k, p in zip(keep, self.parts)]
+        return WalkResult.concat([
+            WalkResult(p.vertex_sites[k], p.vertex_x[k], p.vertex_t[k], p.vertex_tie[k], p.hull_sites[lh],
+                       p.hull_angle[lh], p.hull_kind[lh], p.failed_discs[lf])
+            for p, k, (_, lh, lf) in zip(self.parts, keep, self.live)])
 
 
 def _circle_violators(tree, sites, res, cells) -> dict:
@@ -337,26 +372,14 @@ def _sorted_pairs(codes, corner, v):
     return codes[o], corner[o]
 
 
-def _unconfirmed(sites, res, hull, focus=None) -> dict:
+def _unconfirmed(sites, res, hull) -> dict:
     """Discs whose vertices (or hull edges) their neighbours do not confirm: disc -> sites to add.
 
-    ``focus``: only the vertices with one of these discs (those walked again since the last
-    call, which include every disc of a vertex then unconfirmed; the others' rows did not
-    change), the focus grown along co-circular vertices (a polygon is judged whole)."""
+    ``res``: the events to judge (see _Events.focused: after the first round only those
+    around the cells walked again, which include every disc of a vertex then unconfirmed;
+    the others' rows did not change)."""
     n, v = sites.n_discs, sites.n_sites
     vs, vx, vtie = res.vertex_sites, res.vertex_x, res.vertex_tie
-    if focus is not None:
-        mark = np.zeros(v, bool)
-        mark[focus] = True
-        ties = vs[vtie]
-        while True:
-            grow = ties[mark[ties].any(axis=1)].reshape(-1)
-            grow = grow[~mark[grow]]
-            if not len(grow):
-                break
-            mark[grow] = True
-        rows = mark[vs].any(axis=1)
-        vs, vx, vtie = vs[rows], vx[rows], vtie[rows]
     codes, corner = rotation_codes(vs, v)
     # each disc corner of a vertex must find it (once or more)
     c, k = _sorted_pairs(codes, corner, v)

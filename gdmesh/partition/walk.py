@@ -68,13 +68,6 @@ class WalkResult:
     def concat(cls, parts) -> "WalkResult":
         return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in cls.__dataclass_fields__))
 
-    def without(self, discs_mask) -> "WalkResult":
-        """The events of the discs not in ``discs_mask`` (a bool per disc)."""
-        keep_v, keep_h = ~discs_mask[self.vertex_sites[:, 0]], ~discs_mask[self.hull_sites[:, 0]]
-        return WalkResult(self.vertex_sites[keep_v], self.vertex_x[keep_v], self.vertex_t[keep_v],
-                          self.vertex_tie[keep_v], self.hull_sites[keep_h], self.hull_angle[keep_h],
-                          self.hull_kind[keep_h], self.failed_discs[~discs_mask[self.failed_discs]])
-
 
 def sinusoids(sites, i, k):
     """(a, b) of site k seen from disc i (broadcast; k may be a box side)."""
