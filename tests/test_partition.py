@@ -1019,6 +1019,44 @@ def test_circle_violators_match_brute_force(mode):
     assert len(want) > 10  # the 3-candidate walks are wrong often enough for this to mean something
 
 
+def few_walk_rows(sites, cand, box):
+    from gdmesh.partition.walk import walk
+
+    return walk(sites, np.arange(sites.n_discs), cand, hull_mode=box is None).vertex_sites.tolist()
+
+
+@pytest.mark.parametrize("mode", ["hull", "box"])
+def test_envelope_conflicts_keep_every_true_neighbour(mode):
+    """_envelope_conflicts cuts the exact round's candidates (here: every site) to the current
+    boundary's sites and those rising above its envelope. From deliberately incomplete
+    3-candidate walks, the cut list must hold every neighbour of the exact cell, and walking
+    with it must give the exact cell's vertices."""
+    import gdmesh.partition.build as B
+    from gdmesh.geometry.sites import Sites
+    from gdmesh.partition.walk import walk
+
+    rng = np.random.default_rng(8)
+    c, r = jittered_lattice(rng, 12)
+    box = Box(0.0, 0.0, 1.0, 1.0) if mode == "box" else None
+    sites = Sites.build(c, r, box)
+    n = len(r)
+    _, idx = cKDTree(c).query(c, 4)
+    few = idx[:, 1:] if box is None else np.concatenate([idx[:, 1:], np.tile(n + np.arange(4), (n, 1))], 1)
+    events = B._Events()
+    events.replace(np.ones(n, bool), walk(sites, np.arange(n), few, hull_mode=box is None))
+    every = np.array([[m for m in range(sites.n_sites) if m != d] for d in range(n)])
+    (rows, cut), = B._envelope_conflicts(sites, events, np.arange(n), [(np.arange(n), every)])
+    assert np.mean((cut >= 0).sum(axis=1)) < every.shape[1] / 3  # it does cut
+    full = walk(sites, np.arange(n), every, hull_mode=box is None)
+    again = walk(sites, np.arange(n), cut, hull_mode=box is None)
+    assert sorted(map(tuple, again.vertex_sites.tolist())) == sorted(map(tuple, full.vertex_sites.tolist()))
+    assert sorted(map(tuple, again.hull_sites.tolist())) == sorted(map(tuple, full.hull_sites.tolist()))
+    assert sorted(map(tuple, few_walk_rows(sites, few, box))) != sorted(map(tuple, full.vertex_sites.tolist()))
+    for d in range(n):
+        neighbours = set(full.vertex_sites[full.vertex_sites[:, 0] == d, 1:].reshape(-1).tolist())
+        assert neighbours <= set(cut[d][cut[d] >= 0].tolist())
+
+
 def test_circle_rounds_that_cycle_go_on_to_the_exact_round(monkeypatch):
     """A cell the circle test never lets go (here: it always reports a site in its circles)
     sends the walks to the exact round after three rounds without progress, not after all

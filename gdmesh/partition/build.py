@@ -29,7 +29,7 @@ from gdmesh.partition.assemble import (MAX_SITES, MERGE_RTOL, assemble_channels,
                                        close_clusters, group_sort, rotation_codes, site_channel_lists, triple_codes)
 from gdmesh.partition.certificate import certify
 from gdmesh.partition.model import Partition
-from gdmesh.partition.walk import WalkResult, walk
+from gdmesh.partition.walk import TWO_PI, WalkResult, sinusoids, walk
 
 log = logging.getLogger("gdmesh")
 
@@ -226,6 +226,7 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
         tier = rounds[round_]
         if tier is None:
             groups, bound = _ball_groups(tree, sites, todo, reach_all[todo], extra), np.full(len(todo), np.inf)
+            groups = _envelope_conflicts(sites, events, todo, groups)
         else:
             cand, bound = _candidates(tree, sites, todo, tier, extra)
             groups = [(np.arange(len(todo)), cand)]
@@ -279,6 +280,70 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
     raise CertificateError("the boundary walks did not settle (inconsistent vertices remain)")
 
 
+def _envelope_conflicts(sites, events, todo, groups):
+    """The exact round's candidates (every disc within twice the cell's reach), cut to
+    those that matter: the sites of the cell's current boundary, and those whose sinusoid
+    rises above its current envelope somewhere (to a relative 1e-9). Exact: the current
+    cell holds the true one, so a site of the true boundary not on the current one is
+    above the current envelope where it borders, or ties with it. A cell whose walk did
+    not close keeps them all."""
+    n = sites.n_discs
+    mine = np.zeros(n, bool)
+    mine[todo] = True
+    cur = events.focused(None, sites.n_sites, finders=mine)
+    failed = np.zeros(n, bool)
+    failed[cur.failed_discs] = True
+    # each cell's boundary: (angle, the site after it or -1 where the cell is unbounded)
+    d_v = cur.vertex_sites[:, 0]
+    u = cur.vertex_x - sites.centres[d_v]
+    disc = np.concatenate([d_v, cur.hull_sites[:, 0]])
+    ang = np.concatenate([np.arctan2(u[:, 1], u[:, 0]), np.angle(np.exp(1j * cur.hull_angle))])
+    after = np.concatenate([cur.vertex_sites[:, 2], np.where(cur.hull_kind > 0, -1, cur.hull_sites[:, 1])])
+    o = np.lexsort((ang, disc))
+    disc, ang, after = disc[o], ang[o], after[o]
+    lo = np.searchsorted(disc, todo)
+    hi = np.searchsorted(disc, todo, side="right")
+    out = []
+    for rows, cand in groups:
+        kept = []
+        for r, c in zip(rows, cand):
+            d = int(todo[r])
+            c = c[c >= 0]
+            if failed[d] or hi[r] == lo[r]:
+                kept.append(c)
+                continue
+            s0, site = ang[lo[r]:hi[r]], after[lo[r]:hi[r]]
+            s1 = np.r_[s0[1:], s0[0] + TWO_PI]
+            am, bm = sinusoids(sites, d, c)
+            with np.errstate(divide="ignore", invalid="ignore"):  # the unbounded ones (-1), masked next
+                aj, bj = sinusoids(sites, d, np.where(site >= 0, site, c[0] if len(c) else 0))
+            aj, bj = np.where(site >= 0, aj, 0.0), np.where(site[:, None] >= 0, bj, 0.0)
+            size_m = np.abs(am) + np.hypot(bm[:, 0], bm[:, 1])  # the scale of 1/rho, for the margin
+            top_m = am + np.hypot(bm[:, 0], bm[:, 1])  # each sinusoid's highest value
+            hit = np.zeros(len(c), bool)
+            for e in range(len(site)):
+                # halves of at most pi: there a sinusoid's extremes are at the ends or at its crest
+                cuts = np.linspace(s0[e], s1[e], 2 if s1[e] - s0[e] <= np.pi else 3)
+                size_j = abs(aj[e]) + np.hypot(*bj[e])
+                for lo_, hi_ in zip(cuts[:-1], cuts[1:]):
+                    u1, u2 = np.array([np.cos(lo_), np.sin(lo_)]), np.array([np.cos(hi_), np.sin(hi_)])
+                    # the envelope's lowest value on the piece: no candidate below it can rise above it
+                    trough = -bj[e]
+                    low = min(aj[e] + bj[e] @ u1, aj[e] + bj[e] @ u2)
+                    if u1[0] * trough[1] - u1[1] * trough[0] >= 0 and trough[0] * u2[1] - trough[1] * u2[0] >= 0:
+                        low = aj[e] - np.hypot(*bj[e])
+                    k = np.flatnonzero(top_m - low >= -1e-9 * (size_m + size_j))
+                    dbx, dby = bm[k, 0] - bj[e, 0], bm[k, 1] - bj[e, 1]
+                    da = am[k] - aj[e]
+                    high = np.maximum(da + dbx * u1[0] + dby * u1[1], da + dbx * u2[0] + dby * u2[1])
+                    crest = (u1[0] * dby - u1[1] * dbx >= 0) & (dbx * u2[1] - dby * u2[0] >= 0)
+                    high = np.where(crest, da + np.hypot(dbx, dby), high)
+                    hit[k[high >= -1e-9 * (size_m[k] + size_j)]] = True
+            kept.append(np.union1d(c[hit], site[site >= 0]))
+        out.append((rows, _pad(kept)))
+    return out
+
+
 class _Events:
     """The walks' events so far: each round's result, less the rows of the discs walked
     again since. Rounds after the first redo a few cells: their rows are masked out,
@@ -296,10 +361,17 @@ class _Events:
         self.parts.append(new)
         self.live.append(tuple(np.ones(len(x), bool) for x in (new.vertex_t, new.hull_angle, new.failed_discs)))
 
-    def focused(self, focus, v) -> WalkResult:
+    def focused(self, focus, v, finders=None) -> WalkResult:
         """The live events; with ``focus`` (discs) only the vertices with one of them (and all hull
-        events), the focus grown along co-circular vertices (a polygon is judged whole)."""
+        events), the focus grown along co-circular vertices (a polygon is judged whole); with
+        ``finders`` (a bool per disc) only the events those discs found."""
         keep = [lv for lv, _, _ in self.live]
+        live_h = [lh for _, lh, _ in self.live]
+        live_f = [lf for _, _, lf in self.live]
+        if finders is not None:
+            keep = [k & finders[p.vertex_sites[:, 0]] for k, p in zip(keep, self.parts)]
+            live_h = [k & finders[p.hull_sites[:, 0]] for k, p in zip(live_h, self.parts)]
+            live_f = [k & finders[p.failed_discs] for k, p in zip(live_f, self.parts)]
         if focus is not None:
             mark = np.zeros(v, bool)
             mark[focus] = True
@@ -314,7 +386,7 @@ class _Events:
         return WalkResult.concat([
             WalkResult(p.vertex_sites[k], p.vertex_x[k], p.vertex_t[k], p.vertex_tie[k], p.hull_sites[lh],
                        p.hull_angle[lh], p.hull_kind[lh], p.failed_discs[lf])
-            for p, k, (_, lh, lf) in zip(self.parts, keep, self.live)])
+            for p, k, lh, lf in zip(self.parts, keep, live_h, live_f)])
 
 
 def _circle_violators(tree, sites, res, cells) -> dict:
