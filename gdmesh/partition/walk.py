@@ -182,8 +182,12 @@ def _walk_chunk(sites, discs, cand, hull_mode, max_steps):
             # 1/rho at round-off level is a vertex at infinity (collinear equal discs), not a vertex
             usable &= inv_rho > 1e-10 * np.sqrt(bjx * bjx + bjy * bjy)[:, None]
             # the first takeover ahead: ordered by a pseudo-angle (monotone in the angle,
-            # no arctan2 per candidate), the two first measured exactly
-            pseudo = np.where(usable, np.where(ux >= 0, np.where(uy >= 0, uy, 4.0 + uy), 2.0 - uy), np.inf)
+            # no arctan2 per candidate), the two first measured exactly. The diamond angle
+            # (1 - x / (|x| + |y|) above the axis, 3 + x / (|x| + |y|) below) has slope >= 1/2
+            # everywhere; uy itself is flat at 90 degrees, where two takeovers 1e-9 apart
+            # (a near co-circular lattice cell, seen from a corner disc) rounded to one value
+            q = ux / (np.abs(ux) + np.abs(uy))
+            pseudo = np.where(usable, np.where(uy >= 0, 1.0 - q, 3.0 + q), np.inf)
             kk = np.argmin(pseudo, axis=1)
             ukx, uky = ux[ar, kk], uy[ar, kk]
             d_best = np.where(np.isfinite(pseudo[ar, kk]), np.mod(np.arctan2(uky, ukx), TWO_PI) - ANGLE_TOL, np.inf)
