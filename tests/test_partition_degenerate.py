@@ -34,16 +34,6 @@ from gdmesh.partition.certificate import channel_areas  # noqa: E402
 
 SQ2, SQ3 = math.sqrt(2.0), math.sqrt(3.0)
 
-MERGED_VERTEX_MAP_BUG = (
-    "vertices within MERGE_RTOL are merged into one polygon at their mean centre, which is off "
-    "the pair bisectors by O(delta): the channel corners (the triangles' touching points) then "
-    "differ from channel_points(range ends) by ~0.1 delta (1e-10 at delta 1e-9), breaking "
-    "corners = J(alpha/beta, 0/1); reproducer: build_partition([[0, 0], [1, 0], [1, 1], "
-    "[0, 1 + 1e-9]], [.3] * 4) then compare channel_corners with channel_points")
-NEAR_TIE_HULL_BUG = (
-    "geometry/hull.py disc_hull drops a disc when outer tangents tie to ~1e-12 (three nearly "
-    "collinear equal discs): the hull chain misses it and the partition fails Euler; reproducer: "
-    "build_partition([[0, 0], [1, -1e-12], [2, 0]], [.3] * 3)")
 NEAR_COLLINEAR_WALK_BUG = (
     "hull mode, three equal discs collinear to 1e-10..1e-9 (tangent circle t ~ 1/(2 delta) far "
     "away): 'the boundary walks did not settle'; reproducer: build_partition([[0, 0], [1, 1e-9], "
@@ -328,12 +318,8 @@ def test_cocircular_rectangular_lattice_7x3_box_minimal():
 
 
 def _near_cc_marks(mode, eps):
-    if mode == "hull" and eps == 1e-11:
-        return [pytest.mark.xfail(strict=True, reason=NEAR_TIE_HULL_BUG)]
     if mode == "hull" and eps == 1e-9:
         return [pytest.mark.xfail(strict=True, reason=NEAR_COLLINEAR_WALK_BUG)]
-    if mode == "box" and eps == 1e-9:
-        return [pytest.mark.xfail(strict=True, reason=MERGED_VERTEX_MAP_BUG)]
     return []
 
 
@@ -361,9 +347,7 @@ def test_near_cocircular_square_lattice_3x3(mode, eps):
     assert np.all(cells == 2)
 
 
-@pytest.mark.parametrize("delta", [
-    0.0, 1e-12, pytest.param(1e-10, marks=pytest.mark.xfail(strict=True, reason=MERGED_VERTEX_MAP_BUG)),
-    pytest.param(1e-9, marks=pytest.mark.xfail(strict=True, reason=MERGED_VERTEX_MAP_BUG)), 3e-9])
+@pytest.mark.parametrize("delta", [0.0, 1e-12, 1e-10, 1e-9, 3e-9])
 @pytest.mark.parametrize("mode", ["hull", "box"])
 def test_near_cocircular_2x2_channel_map_conforms(mode, delta):
     """Four equal discs, the fourth moved up by delta: within the merge
@@ -374,6 +358,26 @@ def test_near_cocircular_2x2_channel_map_conforms(mode, delta):
     box = Box(-0.5, -0.5, 1.5, 1.5) if mode == "box" else None
     p = build_partition(c, np.full(4, 0.3), box)
     check_structure(p, c, np.full(4, 0.3), box)
+
+
+@pytest.mark.parametrize("delta", [1e-11, 1e-10, 1e-9, -1e-9])
+@pytest.mark.parametrize("mode", ["hull", "box"])
+def test_near_cocircular_2x3_lattice_middle_disc_moved(mode, delta):
+    """Discs on the 2 x 3 lattice, the middle left one moved up by delta: its
+    two cells are co-circular only to ~delta, so their vertices are ~delta apart
+    and not merged. From the moved disc the next takeover after the lower
+    cell's vertex is 90 degrees ahead, where two candidates' takeovers differ
+    by ~delta: the walk must order them (a pseudo-angle flat at 90 degrees did
+    not, and the walks never settled)."""
+    c = np.array([(i, j) for j in range(3) for i in range(2)], float)
+    c[2, 1] += delta
+    box = Box(-0.5, -0.5, 1.5, 2.5) if mode == "box" else None
+    p = build_partition(c, np.full(6, 0.3), box)
+    check_structure(p, c, np.full(6, 0.3), box)  # (the oracle's own merge tolerance is 1e-7)
+    assert len(p.split_sites_indptr) - 1 == 0 and np.sum(p.triangle_split >= 0) == 0
+    # each cell: two triangles at its centre, to ~delta
+    for cen in ((0.5, 0.5), (0.5, 1.5)):
+        assert sum(np.allclose(x, cen, atol=1e-8) for x in p.triangle_center) == 2
 
 
 def test_cocircular_square_lattice_3x3_rotated_hull():

@@ -59,6 +59,18 @@ class Sites:
             size = max(size, self.box.size)
         return size
 
+    @property
+    def magnitude(self) -> float:
+        """Size of the coordinates: the input size, or the largest coordinate if
+        larger (a point computed from them carries round-off of this size)."""
+        mag = self.scale
+        if self.n_discs:
+            mag = max(mag, float(np.abs(self.centres).max()))
+        if self.box is not None:
+            b = self.box
+            mag = max(mag, abs(b.x0), abs(b.x1), abs(b.y0), abs(b.y1))
+        return mag
+
     def side_segments(self) -> np.ndarray:
         """(W, 2, 2): each side's end points, counterclockwise around the box."""
         if self.box is None:

@@ -12,7 +12,17 @@ from scipy.spatial import cKDTree
 from gdmesh.geometry.bisector import channel_points
 from gdmesh.partition.walk import TWO_PI, positive_arc, sinusoids
 
-MERGE_RTOL = 1e-9  # vertices closer than this (times the input size) are one co-circular vertex
+# Vertices closer than MERGE_RTOL times the coordinates' magnitude are one
+# co-circular vertex. Merging moves the polygon's corners off the channel map
+# J by about the vertices' distance (the mean centre is off the pair bisectors
+# by that much), so it is the conformity tolerance of J itself (1e-12 of the
+# coordinates, ~4500 ulps): far above the walks' round-off, below anything a
+# caller can measure on the channel map.
+MERGE_RTOL = 1e-12
+
+
+def merge_tolerance(sites) -> float:
+    return MERGE_RTOL * sites.magnitude
 
 
 def site_channel_lists(channel_sites, v):
@@ -173,7 +183,7 @@ def assemble_triangles(sites, res, label) -> dict:
     # co-circular sites: vertices that coincide are one polygon, fanned from its smallest site
     cand = np.flatnonzero(tie_u)
     cluster = np.full(len(uniq), -1)
-    cluster[cand] = close_clusters(centre[cand], MERGE_RTOL * sites.scale)
+    cluster[cand] = close_clusters(centre[cand], merge_tolerance(sites))
     sizes = np.bincount(cluster[cand], minlength=1) if len(cand) else np.zeros(1, int)
     merged = cand[sizes[cluster[cand]] > 1] if len(cand) else cand
     if len(merged):

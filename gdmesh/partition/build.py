@@ -25,7 +25,7 @@ from scipy.spatial import cKDTree
 from gdmesh.errors import CertificateError, InputError
 from gdmesh.geometry.hull import disc_hull
 from gdmesh.geometry.sites import Sites, spatial_order
-from gdmesh.partition.assemble import (MAX_SITES, MERGE_RTOL, canonical_triples, close_clusters, group_sort, rotation_codes, triple_codes, site_channel_lists,
+from gdmesh.partition.assemble import (MAX_SITES, merge_tolerance, canonical_triples, close_clusters, group_sort, rotation_codes, triple_codes, site_channel_lists,
                                        assemble_channels, assemble_triangles)
 from gdmesh.partition.certificate import certify
 from gdmesh.partition.model import Partition
@@ -391,7 +391,7 @@ def _unconfirmed(sites, res, hull, focus=None) -> dict:
 
 def _confirmed_polygons(sites, triples, xs, finder, codes):
     """Codes of co-circular vertices whose polygon every member disc visited."""
-    label = close_clusters(xs, MERGE_RTOL * sites.scale)
+    label = close_clusters(xs, merge_tolerance(sites))
     n = sites.n_discs
     members = np.unique(np.stack([np.repeat(label, 3), triples.reshape(-1)], 1), axis=0)
     members = members[members[:, 1] < n]
