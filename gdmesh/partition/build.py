@@ -29,7 +29,7 @@ from gdmesh.partition.assemble import (MAX_SITES, merge_tolerance, canonical_tri
                                        assemble_channels, assemble_triangles)
 from gdmesh.partition.certificate import certify
 from gdmesh.partition.model import Partition
-from gdmesh.partition.walk import WalkResult, walk
+from gdmesh.partition.walk import HullSectors, WalkResult, walk
 
 log = logging.getLogger("gdmesh")
 
@@ -160,14 +160,16 @@ def _candidates(tree, sites, discs, k, extra):
     return np.concatenate([cand, extra], axis=1), bound
 
 
-def _walk_compact(sites, discs, cand, hull_mode):
-    """Walk rows grouped by their number of candidates, each group trimmed to it."""
+def _walk_compact(sites, discs, cand, sectors):
+    """Walk rows grouped by their number of candidates, each group trimmed to it
+    (``sectors``: the hull's, in hull mode; None in a box)."""
     cand = -np.sort(-cand, axis=1)  # valid entries (>= 0) first, -1 padding last
     width = (cand >= 0).sum(axis=1)
     parts = []
     for w in np.unique(width):
         rows = np.flatnonzero(width == w)
-        parts.append(walk(sites, discs[rows], cand[rows, :max(w, 1)], hull_mode, max_steps=2 * int(w) + 16))
+        parts.append(walk(sites, discs[rows], cand[rows, :max(w, 1)], sectors is not None,
+                          max_steps=2 * int(w) + 16, sectors=sectors))
     return WalkResult.concat(parts)
 
 
@@ -212,6 +214,7 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
         extra = np.tile(n + np.arange(4), (n, 1))  # the box sides
     else:
         extra = _hull_neighbours(hull, n)
+    sectors = None if hull is None else HullSectors.from_hull(hull, n)
     todo = np.arange(n)
     res = None
     required: dict = {}
@@ -233,7 +236,7 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
         for rows, cand in groups:
             if required:
                 cand = np.concatenate([cand, _pad([sorted(required.get(int(d), ())) for d in todo[rows]])], axis=1)
-            parts.append(_walk_compact(sites, todo[rows], cand, hull_mode=hull is not None))
+            parts.append(_walk_compact(sites, todo[rows], cand, sectors))
         new = WalkResult.concat(parts)
         if res is None:
             res = new

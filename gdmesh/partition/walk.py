@@ -17,9 +17,15 @@ candidates k at once, and the first takeover ahead wins.
 
 The walk starts at the gap to the nearest site (a point of the cell boundary,
 by the triangle inequality) and stops after a full turn. In hull mode the
-envelope can drop to <= 0 (rho = infinity: an unbounded cell): the edge with j
-leaves to infinity at the end of j's positive arc, and the envelope comes back
-with the site whose positive arc starts first after that.
+envelope can drop to <= 0 (rho = infinity: an unbounded cell). It does so
+exactly where disc i is extreme (a_k + b_k.u <= 0 for all k is
+c_k.u + r_k <= c_i.u + r_i), i.e. on i's arcs of the disc hull, so the walks
+take these sectors from the hull chain (HullSectors): at an arc's start the
+edge with the previous hull disc leaves to infinity, at its end the edge with
+the next one comes back. One decision per hull side, shared by all its discs
+and by the hull: discs on one tangent line to the hull's tolerance (their
+tangent circle ~1e10 sizes away) are all on the side (no vertex), the others
+are not (a far vertex), never both.
 
 All discs walk in lockstep, vectorized; rows that are done drop out.
 """
@@ -32,9 +38,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gdmesh.geometry.hull import ANGLE_TOL as HULL_ANGLE_TOL
+
 TWO_PI = 2.0 * np.pi
 ANGLE_TOL = 1e-10  # radians: an event this far behind still counts as "here" (co-circular ties)
 TIE_TOL = 1e-9  # radians: two takeovers this close are one co-circular vertex
+# A takeover this close before the start of a hull sector, from the sector's
+# previous disc, is the sector itself: the hull resolves directions to its
+# ANGLE_TOL only (discs tied on one tangent line), so it counts as at infinity.
+SECTOR_TOL = HULL_ANGLE_TOL
+# 1/rho below 64 ulps of the sinusoid's size (|a| + |b|) is its round-off: 1/rho = 0
+INF_ULPS = 64 * np.finfo(float).eps
 
 
 @dataclass
@@ -76,6 +90,34 @@ class WalkResult:
                           self.hull_kind[keep_h], self.failed_discs[~discs_mask[self.failed_discs]])
 
 
+@dataclass
+class HullSectors:
+    """The unbounded directions of every disc's cell: its arcs of the disc hull.
+
+    start, end (N, S): the arc's directions (end >= start; +inf pads);
+    prev, next (N, S): the hull discs before and after the arc (-1 pads).
+    """
+
+    start: np.ndarray
+    end: np.ndarray
+    prev: np.ndarray
+    next: np.ndarray
+
+    @classmethod
+    def from_hull(cls, hull, n) -> "HullSectors":
+        s = np.asarray(hull.sites, np.int64)
+        if len(s) < 2:
+            return cls(np.full((n, 1), np.inf), np.full((n, 1), np.inf), np.full((n, 1), -1), np.full((n, 1), -1))
+        order = np.argsort(s, kind="stable")
+        counts = np.bincount(s, minlength=n)
+        width = int(counts.max())
+        slot = np.arange(len(s)) - np.concatenate([[0], np.cumsum(counts)[:-1]])[s[order]]
+        out = [np.full((n, width), np.inf), np.full((n, width), np.inf), np.full((n, width), -1), np.full((n, width), -1)]
+        for arr, val in zip(out, (hull.theta[:, 0], hull.theta[:, 1], np.roll(s, 1), np.roll(s, -1))):
+            arr[s[order], slot] = val[order]
+        return cls(*out)
+
+
 def sinusoids(sites, i, k):
     """(a, b) of site k seen from disc i (broadcast; k may be a box side)."""
     i, k = np.broadcast_arrays(np.asarray(i), np.asarray(k))
@@ -115,15 +157,36 @@ def _ahead(angle, start):
     return np.mod(angle - start + ANGLE_TOL, TWO_PI) - ANGLE_TOL
 
 
-def walk(sites, discs, candidates, hull_mode: bool, max_steps: int | None = None) -> WalkResult:
+def _leave_and_back(out_h, acc, slot, angle, done, i, r_, j, s_end, d_end, d_back, q, q_slot):
+    """Rows r_ (discs i): the edge with j leaves to infinity at s_end (d_end ahead), the one
+    with q (candidate slot q_slot) comes back d_back later; events past the full turn are dropped."""
+    keep_end = acc[r_] + d_end <= TWO_PI
+    keep_back = acc[r_] + d_end + d_back <= TWO_PI
+    out_h.append((np.concatenate([np.stack([i, j], 1)[keep_end], np.stack([i, q], 1)[keep_back]]),
+                  np.concatenate([s_end[keep_end], (s_end + d_back)[keep_back]]),
+                  np.concatenate([np.ones(keep_end.sum(), np.int8), -np.ones(keep_back.sum(), np.int8)])))
+    acc[r_] += d_end + d_back
+    slot[r_] = q_slot
+    angle[r_] = s_end + d_back
+    done[r_[acc[r_] > TWO_PI]] = True
+
+
+def walk(sites, discs, candidates, hull_mode: bool, max_steps: int | None = None,
+         sectors: HullSectors | None = None) -> WalkResult:
     """Walk the cells of ``discs`` (M,) against their ``candidates`` (M, K) (-1 = none).
 
+    In hull mode the cells are unbounded on their ``sectors`` (default: those of
+    disc_hull(sites)); a sector's previous and next discs must be candidates.
     Chunks are independent and run on all cores (numpy releases the GIL); the
     result does not depend on the number of threads.
     """
+    if hull_mode and sectors is None:
+        from gdmesh.geometry.hull import disc_hull
+        sectors = HullSectors.from_hull(disc_hull(sites.centres, sites.radii), sites.n_discs)
     chunk = max(1, (1 << 16) // max(candidates.shape[1], 1))  # rows x candidates stays cache-sized
     starts = range(0, max(len(discs), 1), chunk)
-    job = lambda s: _walk_chunk(sites, discs[s:s + chunk], candidates[s:s + chunk], hull_mode, max_steps)
+    job = lambda s: _walk_chunk(sites, discs[s:s + chunk], candidates[s:s + chunk], sectors if hull_mode else None,
+                                max_steps)
     workers = min(os.cpu_count() or 1, len(starts))
     if workers > 1:
         with ThreadPoolExecutor(workers) as pool:
@@ -133,8 +196,13 @@ def walk(sites, discs, candidates, hull_mode: bool, max_steps: int | None = None
     return WalkResult.concat(parts)
 
 
-def _walk_chunk(sites, discs, cand, hull_mode, max_steps):
+def _walk_chunk(sites, discs, cand, sectors, max_steps):
     m, kw = cand.shape
+    hull_mode = sectors is not None
+    if hull_mode:
+        sec_s, sec_e, sec_p, sec_q = (x[discs] for x in (sectors.start, sectors.end, sectors.prev, sectors.next))
+        has_sec = np.isfinite(sec_s[:, 0])  # (padding is last)
+        last_sec = np.full(m, -1)  # the sector the walk came back from: not again within the turn
     steps = max_steps or (2 * kw + 8)
     valid = cand >= 0
     with np.errstate(invalid="ignore", divide="ignore"):  # padding rows, masked next
@@ -179,8 +247,14 @@ def _walk_chunk(sites, discs, cand, hull_mode, max_steps):
             # u at the takeover: (b_k - b_j) / |.| rotated clockwise by w
             ux, uy = cosw * dbx + sinw * dby, cosw * dby - sinw * dbx
             inv_rho = aj[:, None] + bjx[:, None] * ux + bjy[:, None] * uy
-            # 1/rho at round-off level is a vertex at infinity (collinear equal discs), not a vertex
-            usable &= inv_rho > 1e-10 * np.sqrt(bjx * bjx + bjy * bjy)[:, None]
+            # 1/rho at round-off level is a vertex at infinity (collinear equal discs), not a
+            # vertex. On a hull disc the hull decides what is at infinity (its sectors), so
+            # only round-off is; a cell the hull says is bounded keeps 1e-10 (far vertices
+            # there are missing candidates; their huge circles would make every disc one)
+            nbj = np.sqrt(bjx * bjx + bjy * bjy)
+            far = 1e-10 * nbj if not hull_mode else \
+                np.where(has_sec[rows], INF_ULPS * (np.abs(aj) + nbj), 1e-10 * nbj)
+            usable &= inv_rho > far[:, None]
             # the first takeover ahead: ordered by a pseudo-angle (monotone in the angle,
             # no arctan2 per candidate), the two first measured exactly. The diamond angle
             # (1 - x / (|x| + |y|) above the axis, 3 + x / (|x| + |y|) below) has slope >= 1/2
@@ -199,12 +273,31 @@ def _walk_chunk(sites, discs, cand, hull_mode, max_steps):
                 tie = d_two - d_best < TIE_TOL  # inf - inf: nothing ahead
             else:
                 tie = np.zeros(nr, bool)
+            to_inf = np.zeros(nr, bool)
             if hull_mode:
-                phi, w = positive_arc(aj, bj)
-                d_end = _ahead(phi + w, s)
-                to_inf = d_best > d_end
-            else:
-                to_inf = np.zeros(nr, bool)
+                # bounded per the hull: an end of j's positive arc (missing candidates) is
+                # followed as before; its unmatched events send the cell back
+                fr = np.flatnonzero(~has_sec[rows])
+                if len(fr):
+                    phi, w = positive_arc(aj[fr], bj[fr])
+                    d_end = _ahead(phi + w, s[fr])
+                    go = d_best[fr] > d_end
+                    to_inf[fr[go]] = True
+                    fr, d_end = fr[go], d_end[go]
+                hs = np.flatnonzero(has_sec[rows])
+                if len(hs):
+                    r_ = rows[hs]
+                    d_sec = np.where(np.isfinite(sec_s[r_]), _ahead(sec_s[r_], s[hs, None]), np.inf)
+                    # the sector just left (possibly of zero length) is next a full turn later
+                    came = np.flatnonzero(last_sec[r_] >= 0)
+                    k_ = last_sec[r_[came]]
+                    d_sec[came, k_] = TWO_PI - np.mod(s[hs[came]] - sec_s[r_[came], k_], TWO_PI)
+                    k_sec = np.argmin(d_sec, axis=1)
+                    d_sec = d_sec[np.arange(len(hs)), k_sec]
+                    from_prev = cand[r_, sl[hs]] == sec_p[r_, k_sec]
+                    go = np.isfinite(d_sec) & ((d_best[hs] >= d_sec) | (from_prev & (d_best[hs] > d_sec - SECTOR_TOL)))
+                    to_inf[hs[go]] = True
+                    hs, k_sec, d_sec = hs[go], k_sec[go], d_sec[go]
             # a takeover at the very point of the previous one ends a co-circular chain
             tie |= (np.abs(d_best) < TIE_TOL) & (acc[rows] > 0)
             finite = np.isfinite(d_best)
@@ -224,10 +317,10 @@ def _walk_chunk(sites, discs, cand, hull_mode, max_steps):
             stuck = ~to_inf & ~finite  # no event at all: the candidates cannot close the cell
             failed[rows[stuck]] = True
             done[rows[closed | stuck]] = True
-            if hull_mode and to_inf.any():
-                sel = np.flatnonzero(to_inf)
+            if hull_mode and len(fr):
+                sel = fr
                 r_ = rows[sel]
-                s_end = s[sel] + d_end[sel]
+                s_end = s[sel] + d_end
                 phi_k, w_k = positive_arc(A[sel], B[sel])
                 d_start = np.where(np.isfinite(A[sel]), _ahead(phi_k - w_k, s_end[:, None]), np.inf)
                 # ties (discs on one tangent line): the one rising fastest comes first
@@ -235,18 +328,20 @@ def _walk_chunk(sites, discs, cand, hull_mode, max_steps):
                 s_b = s_end + np.maximum(first, 0.0)
                 rise = B[sel, :, 0] * -np.sin(s_b)[:, None] + B[sel, :, 1] * np.cos(s_b)[:, None]
                 back = np.argmax(np.where(d_start <= first[:, None] + TIE_TOL, rise, -np.inf), axis=1)
-                d_back = d_start[np.arange(len(sel)), back]
-                i = discs[r_]
-                keep_end = acc[r_] + d_end[sel] <= TWO_PI
-                keep_back = acc[r_] + d_end[sel] + d_back <= TWO_PI
-                out_h.append((np.concatenate([np.stack([i, cand[r_, sl[sel]]], 1)[keep_end],
-                                              np.stack([i, cand[r_, back]], 1)[keep_back]]),
-                              np.concatenate([s_end[keep_end], (s_end + d_back)[keep_back]]),
-                              np.concatenate([np.ones(keep_end.sum(), np.int8), -np.ones(keep_back.sum(), np.int8)])))
-                acc[r_] += d_end[sel] + d_back
-                slot[r_] = back
-                angle[r_] = s_end + d_back
-                done[r_[acc[r_] > TWO_PI]] = True
+                _leave_and_back(out_h, acc, slot, angle, done, discs[r_], r_, cand[r_, sl[sel]], s_end, d_end,
+                                d_start[np.arange(len(sel)), back], cand[r_, back], back)
+            if hull_mode and len(hs):
+                # the edge with the current site leaves to infinity at the sector's start
+                # and the one with the sector's next disc comes back at its end
+                r_ = rows[hs]
+                q = sec_q[r_, k_sec]
+                is_q = cand[r_] == q[:, None]
+                missing = ~is_q.any(axis=1)  # (hull neighbours are candidates: not expected)
+                failed[r_[missing]] = True
+                done[r_[missing]] = True
+                last_sec[r_] = k_sec
+                _leave_and_back(out_h, acc, slot, angle, done, discs[r_], r_, cand[r_, sl[hs]], s[hs] + d_sec, d_sec,
+                                sec_e[r_, k_sec] - sec_s[r_, k_sec], q, np.argmax(is_q, axis=1))
     failed |= ~done
     e = WalkResult.empty()
     vs, vx, vt, vtie = (np.concatenate(p) for p in zip(*out_v)) if out_v else \
