@@ -86,6 +86,10 @@ def worst_empty_violation(part) -> float:
     if T == 0:
         return 0.0
     v, t = part.triangle_center, part.triangle_radius
+    # a circle's centre and radius are floats: its distances are known to a few ulps
+    # of |v| + t, which is far above the input size's 1e-8 for a far circle (t ~ 1e9
+    # behind a near-collinear hull side); below it a violation is not measurable
+    t = t - 8 * np.spacing(np.abs(v).max(axis=1) + np.abs(t))
     worst = -np.inf
     if s.n_discs:
         tree = cKDTree(s.centres)
