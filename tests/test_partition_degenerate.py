@@ -34,11 +34,6 @@ from gdmesh.partition.certificate import channel_areas  # noqa: E402
 
 SQ2, SQ3 = math.sqrt(2.0), math.sqrt(3.0)
 
-NEAR_COLLINEAR_WALK_BUG = (
-    "hull mode, three equal discs collinear to 1e-10..1e-9 (tangent circle t ~ 1/(2 delta) far "
-    "away): 'the boundary walks did not settle'; reproducer: build_partition([[0, 0], [1, 1e-9], "
-    "[2, 0]], [.3] * 3)")
-
 
 # --------------------------------------------------------------------------
 # small helpers
@@ -317,14 +312,8 @@ def test_cocircular_rectangular_lattice_7x3_box_minimal():
     assert p.n_triangles == 2 * 12 + 2 * (6 + 2) + 4
 
 
-def _near_cc_marks(mode, eps):
-    if mode == "hull" and eps == 1e-9:
-        return [pytest.mark.xfail(strict=True, reason=NEAR_COLLINEAR_WALK_BUG)]
-    return []
-
-
 @pytest.mark.parametrize("mode,eps", [
-    pytest.param(m, e, marks=_near_cc_marks(m, e), id=f"{m}-{e:g}")
+    pytest.param(m, e, id=f"{m}-{e:g}")
     for m, e in (("hull", 1e-13), ("hull", 1e-11), ("hull", 1e-9), ("box", 1e-13), ("box", 1e-9))])
 def test_near_cocircular_square_lattice_3x3(mode, eps):
     """The 3x3 lattice with every centre moved by ~eps (normal, seed 0): the
@@ -561,14 +550,8 @@ NEAR_COLLINEAR = [(o, d, m) for o in ("horizontal", "vertical") for d in (1e-12,
                   for m in ("hull", "box")]
 
 
-def _near_collinear_marks(o, d, m):
-    if m == "hull" and d in (1e-10, -1e-9):
-        return [pytest.mark.xfail(strict=True, reason=NEAR_COLLINEAR_WALK_BUG)]
-    return []
-
-
 @pytest.mark.parametrize("orientation,delta,mode", [
-    pytest.param(o, d, m, marks=_near_collinear_marks(o, d, m), id=f"{o}-{d:g}-{m}") for o, d, m in NEAR_COLLINEAR])
+    pytest.param(o, d, m, id=f"{o}-{d:g}-{m}") for o, d, m in NEAR_COLLINEAR])
 def test_nearly_collinear_three_discs(orientation, delta, mode):
     """Equal discs at (0, 0), (1, delta), (2, 0): the tangent circle on the far
     side is the centres' circumcircle shrunk by r, centre (1, (delta^2 - 1) /
@@ -593,6 +576,38 @@ def test_nearly_collinear_three_discs(orientation, delta, mode):
         R = math.hypot(1.0, y0)
         assert p.triangle_radius[0] == pytest.approx(R - 0.3, rel=1e-6)
         assert np.allclose(p.triangle_center[0], want, rtol=1e-6, atol=1e-6 * R)
+
+
+NEAR_COLLINEAR_SWEEP = [s * m * 10.0 ** e for e in range(-16, -8) for m in (1, 3) for s in (1, -1)]
+
+
+def _near_collinear_case(kind, delta):
+    """Three (four) discs that share a tangent line of the hull to ~delta."""
+    if kind == "unequal":  # r .3, .5, .3: the bottom tangent y = -0.3, the middle one off by delta
+        return np.array([[0.0, 0.0], [1.0, 0.2 + delta], [2.0, 0.0]]), np.array([0.3, 0.5, 0.3])
+    if kind == "rotated":  # equal discs on a line at 30 degrees, the middle one off it by delta
+        u = np.array([math.cos(math.radians(30)), math.sin(math.radians(30))])
+        nrm = np.array([-u[1], u[0]])
+        return np.array([0.0 * u, u + delta * nrm, 2.0 * u]) + [0.25, -0.5], np.full(3, 0.3)
+    if kind == "four":  # the two middle ones off by delta and 0.6 delta (no far co-circular quadruple)
+        return np.array([[0.0, 0.0], [1.0, delta], [2.0, 0.6 * delta], [3.0, 0.0]]), np.full(4, 0.3)
+    # the 3 x 3 lattice, the middle disc of its bottom side moved down (out) or up (in) by delta:
+    # moved in, its cell is bounded (not on the hull) and has the far vertex
+    c, r = square_lattice(3)
+    c[3, 1] -= delta
+    return c, r
+
+
+@pytest.mark.parametrize("delta", NEAR_COLLINEAR_SWEEP, ids=lambda d: f"{d:g}")
+@pytest.mark.parametrize("kind", ["unequal", "rotated", "four", "lattice-side"])
+def test_nearly_collinear_hull_sweep(kind, delta):
+    """Hull sides shared to delta = 1e-16 .. 3e-9: whether the hull takes the middle disc on
+    the side (no vertex) or not (a tangent circle ~1 / delta away), the hull and the three
+    walks must make the same decision (the walks take their unbounded sectors from the
+    hull chain): certified, and consistent."""
+    c, r = _near_collinear_case(kind, delta)
+    p = build_partition(c, r, None)
+    check_structure(p, c, r, None)
 
 
 def test_collinear_horizontal_equal_discs_hull():
