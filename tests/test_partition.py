@@ -1045,7 +1045,7 @@ def test_envelope_conflicts_keep_every_true_neighbour(mode):
     events = B._Events()
     events.replace(np.ones(n, bool), walk(sites, np.arange(n), few, hull_mode=box is None))
     every = np.array([[m for m in range(sites.n_sites) if m != d] for d in range(n)])
-    (rows, cut), = B._envelope_conflicts(sites, events, np.arange(n), [(np.arange(n), every)])
+    (rows, cut), = B._envelope_conflicts(sites, events, np.arange(n), [(np.arange(n), every)], np.full((n, 0), -1))
     assert np.mean((cut >= 0).sum(axis=1)) < every.shape[1] / 3  # it does cut
     full = walk(sites, np.arange(n), every, hull_mode=box is None)
     again = walk(sites, np.arange(n), cut, hull_mode=box is None)

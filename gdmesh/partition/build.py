@@ -229,7 +229,7 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
         tier = rounds[round_]
         if tier is None:
             groups, bound = _ball_groups(tree, sites, todo, reach_all[todo], extra), np.full(len(todo), np.inf)
-            groups = _envelope_conflicts(sites, events, todo, groups)
+            groups = _envelope_conflicts(sites, events, todo, groups, extra)
         else:
             cand, bound = _candidates(tree, sites, todo, tier, extra)
             groups = [(np.arange(len(todo)), cand)]
@@ -283,13 +283,13 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
     raise CertificateError("the boundary walks did not settle (inconsistent vertices remain)")
 
 
-def _envelope_conflicts(sites, events, todo, groups):
+def _envelope_conflicts(sites, events, todo, groups, extra):
     """The exact round's candidates (every disc within twice the cell's reach), cut to
     those that matter: the sites of the cell's current boundary, and those whose sinusoid
     rises above its current envelope somewhere (to a relative 1e-9). Exact: the current
     cell holds the true one, so a site of the true boundary not on the current one is
     above the current envelope where it borders, or ties with it. A cell whose walk did
-    not close keeps them all."""
+    not close keeps them all; the extra columns (hull neighbours, box sides) stay."""
     n = sites.n_discs
     mine = np.zeros(n, bool)
     mine[todo] = True
@@ -342,7 +342,7 @@ def _envelope_conflicts(sites, events, todo, groups):
                     crest = (u1[0] * dby - u1[1] * dbx >= 0) & (dbx * u2[1] - dby * u2[0] >= 0)
                     high = np.where(crest, da + np.hypot(dbx, dby), high)
                     hit[k[high >= -1e-9 * (size_m[k] + size_j)]] = True
-            kept.append(np.union1d(c[hit], site[site >= 0]))
+            kept.append(np.union1d(np.union1d(c[hit], site[site >= 0]), extra[d][extra[d] >= 0]))
         out.append((rows, _pad(kept)))
     return out
 
