@@ -929,3 +929,17 @@ def test_split_diagonal_channels_are_points():
         # J(alpha, 0) = J(beta, 0) on a, J(alpha, 1) = J(beta, 1) on b
         assert np.allclose(corners[0], corners[1], atol=1e-12) and np.allclose(corners[2], corners[3], atol=1e-12)
         assert abs(channel_areas(p)[e]) <= 1e-12
+
+
+@pytest.mark.parametrize("delta", [d * s for d in (1e-10, 3e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-3) for s in (1, -1)] + [0.0],
+                         ids=lambda d: f"{d:g}")
+def test_symmetric_four_discs_near_a_line(delta):
+    """(0, 0), (1, delta), (2, delta), (3, 0): the two middle discs lifted together, so
+    the far tangent circles of the two outer triples coincide (co-circular, ~1/delta away).
+    The walks compute that centre a few ulps of ~1/delta apart (2e-10 at delta 1e-6): it
+    is one vertex only if merged within ulps of its own coordinates (1e-7..1e-5 failed
+    with the merge at 1e-12 of the input's size, 1e-9 failed before that)."""
+    c = np.array([[0.0, 0.0], [1.0, delta], [2.0, delta], [3.0, 0.0]])
+    r = np.full(4, 0.3)
+    p = build_partition(c, r, None)
+    check_structure(p, c, r, None)

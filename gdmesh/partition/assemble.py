@@ -113,11 +113,22 @@ def stable_argsort(keys):
     return np.sort((keys << i_bits) | np.arange(m)) & ((1 << i_bits) - 1)
 
 
+MERGE_ULPS = 64  # a far circle's centre is known to its last bits only: merged within this many ulps too
+
+
 def close_clusters(points, tol):
-    """Labels of points closer than tol (connected components)."""
+    """Labels of points closer than tol, or than MERGE_ULPS ulps of their coordinates
+    (connected components). A co-circular vertex 1e6 out is computed by its discs a few
+    ulps (1e-10) apart, above any tolerance of the input's size; merging there moves the
+    polygon's corners by that times r / t only."""
     if len(points) < 2:
         return np.zeros(len(points), np.int64)
-    pairs = cKDTree(points).query_pairs(tol, output_type="ndarray")
+    mag = np.abs(points).max(axis=1)
+    own = MERGE_ULPS * np.finfo(float).eps * mag
+    pairs = cKDTree(points).query_pairs(max(tol, float(own.max())), output_type="ndarray")
+    if len(pairs):
+        dist = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
+        pairs = pairs[dist <= np.maximum(tol, np.maximum(own[pairs[:, 0]], own[pairs[:, 1]]))]
     g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(points),) * 2)
     return connected_components(g, directed=False)[1]
 
