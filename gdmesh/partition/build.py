@@ -26,7 +26,8 @@ from gdmesh.errors import CertificateError, InputError
 from gdmesh.geometry.hull import disc_hull
 from gdmesh.geometry.sites import Sites, spatial_order
 from gdmesh.partition.assemble import (MAX_SITES, assemble_channels, assemble_triangles, canonical_triples, close_clusters,
-                                       group_sort, merge_tolerance, rotation_codes, site_channel_lists, triple_codes)
+                                       group_sort, merge_tolerance, rotation_codes, site_channel_lists, stable_argsort,
+                                       triple_codes)
 from gdmesh.partition.certificate import certify
 from gdmesh.partition.model import Partition
 from gdmesh.partition.walk import TWO_PI, HullSectors, WalkResult, sinusoids, walk
@@ -353,7 +354,22 @@ class _Events:
     not copied out of the first round's millions."""
 
     def __init__(self):
-        self.parts, self.live = [], []  # WalkResult; (vertex, hull, failed) masks
+        self.parts, self.live, self.by_site = [], [], []  # WalkResult; (vertex, hull, failed) masks; index
+
+    def _rows_with(self, k, mark):
+        """The vertex rows of part k with a marked site: from a site -> rows index (built once)
+        in large parts, so that a round with a few cells to judge does not scan millions."""
+        p = self.parts[k]
+        if len(p.vertex_t) < 1 << 16:
+            return np.flatnonzero(mark[p.vertex_sites].any(axis=1))
+        if self.by_site[k] is None:
+            flat = p.vertex_sites.reshape(-1)
+            self.by_site[k] = (stable_argsort(flat) // 3, np.r_[0, np.cumsum(np.bincount(flat, minlength=len(mark)))])
+        rows, indptr = self.by_site[k]
+        marked = np.flatnonzero(mark)
+        lo, cnt = indptr[marked], indptr[marked + 1] - indptr[marked]
+        at = np.repeat(lo - np.r_[0, np.cumsum(cnt)[:-1]], cnt) + np.arange(int(cnt.sum()))
+        return np.unique(rows[at])
 
     def replace(self, redo, new: WalkResult) -> None:
         """``new`` holds the events of the discs ``redo`` (a bool per disc) from now on."""
@@ -362,6 +378,7 @@ class _Events:
             lh &= ~redo[p.hull_sites[:, 0]]
             lf &= ~redo[p.failed_discs]
         self.parts.append(new)
+        self.by_site.append(None)
         self.live.append(tuple(np.ones(len(x), bool) for x in (new.vertex_t, new.hull_angle, new.failed_discs)))
 
     def focused(self, focus, v, finders=None) -> WalkResult:
@@ -385,7 +402,7 @@ class _Events:
                 if not len(grow):
                     break
                 mark[grow] = True
-            keep = [k & mark[p.vertex_sites].any(axis=1) for k, p in zip(keep, self.parts)]
+            keep = [(lambda at: at[k[at]])(self._rows_with(q, mark)) for q, k in enumerate(keep)]
         return WalkResult.concat([
             WalkResult(p.vertex_sites[k], p.vertex_x[k], p.vertex_t[k], p.vertex_tie[k], p.hull_sites[lh],
                        p.hull_angle[lh], p.hull_kind[lh], p.failed_discs[lf])
