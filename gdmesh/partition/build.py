@@ -197,7 +197,8 @@ def _ball_groups(tree, sites, discs, reach, extra, budget=1 << 22):
 def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30):
     """Walk every cell, then walk again (with more candidates) the cells that
     cannot yet be shown complete or that disagree with their neighbours.
-    The last round takes, for each cell left, every disc within twice its reach.
+    The last round takes, for each cell left, every disc within twice its reach
+    that rises above its current envelope (_envelope_conflicts).
 
     ``fast``: before that, a cell that the nearest discs cannot show complete is
     taken as complete when no site reaches into the circle of any of its
@@ -207,8 +208,8 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
     vertices it may reach an edge's interior only (Karavelas and Yvinec's
     interior conflict), so this is not a proof: the certificate decides, and
     build_partition falls back to the exact rounds. On lattices in hull mode
-    the exact round takes every disc for cells whose vertices are 1e4 spacings
-    out; the circles of those vertices meet the data in a thin strip only."""
+    twice the reach of cells whose vertices are 1e4 spacings out is every disc;
+    the circles of those vertices meet the data in a thin strip only."""
     n = sites.n_discs
     tree = cKDTree(sites.centres)
     if hull is None:
