@@ -28,6 +28,7 @@ from test_partition import (  # noqa: E402
 )
 
 from gdmesh.geometry.bisector import channel_points  # noqa: E402
+from gdmesh.geometry.hull import disc_hull  # noqa: E402
 from gdmesh.inclusions.model import Box  # noqa: E402
 from gdmesh.partition.build import build_partition  # noqa: E402
 from gdmesh.partition.certificate import channel_areas  # noqa: E402
@@ -941,5 +942,57 @@ def test_symmetric_four_discs_near_a_line(delta):
     with the merge at 1e-12 of the input's size, 1e-9 failed before that)."""
     c = np.array([[0.0, 0.0], [1.0, delta], [2.0, delta], [3.0, 0.0]])
     r = np.full(4, 0.3)
+    p = build_partition(c, r, None)
+    check_structure(p, c, r, None)
+
+
+JITTERED_SIDE_LIMIT = (
+    "hull mode, a small lattice jittered by 1e-15..1e-10: its side discs lie within the jitter of "
+    "the hull's straight sides, where disc_hull gives zero-length arcs to discs barely in or out, "
+    "and the walks of the sides' discs do not settle (24 of 300 hull cases of a sweep over "
+    "2..5-square and hexagonal lattices, seeds 0..29; none in box mode)")
+
+
+SWEEP_EPS = (0, 1e-15, 1e-13, 1e-11, 1e-10, 1e-9, 3e-9, 1e-8, 1e-6, 1e-3)
+
+
+def _jittered_lattice(seed, eps):
+    """The sweep's lattice for (seed, eps): m x m, square (even seed) or hexagonal (odd),
+    spacing 1, radius 0.3, every centre moved by a normal of deviation eps."""
+    rng = np.random.default_rng(seed)
+    for e in SWEEP_EPS:
+        m = int(rng.integers(2, 6))
+        hexagonal = seed % 2
+        c = np.array([(i + 0.5 * (j % 2) * hexagonal, j * (SQ3 / 2 if hexagonal else 1.0))
+                      for i in range(m) for j in range(m)], float)
+        c += rng.normal(0.0, e, c.shape)
+        if e == eps:
+            return c, np.full(len(c), 0.3)
+    raise ValueError(eps)
+
+
+def test_hull_arc_across_direction_zero_of_its_start_disc():
+    """2x2 lattice jittered by 1e-11: the right side is vertical to 9e-12, so the disc the hull
+    starts on (largest x) holds the arc across direction 0. disc_hull used to close on the
+    next disc instead, splitting that arc in two and giving the next disc a zero-length one;
+    the walks then never settled."""
+    c = np.array([[1.5634673612356316e-11, -2.0933582104707196e-11], [1.3710492931711142e-11, 1.0000000000077574],
+                  [1.0000000000040798, -9.8317438623238587e-12], [0.9999999999954805, 0.99999999999790368]])
+    hull = disc_hull(c, np.full(4, 0.3))
+    assert sorted(hull.sites.tolist()) == [0, 1, 2, 3]  # one arc each
+    p = build_partition(c, np.full(4, 0.3), None)
+    check_structure(p, c, np.full(4, 0.3), None)
+    assert p.n_triangles == 2
+
+
+@pytest.mark.parametrize("seed,eps", [
+    (16, 1e-11), (26, 1e-11), (2, 1e-9), (5, 1e-6), (9, 1e-13), (11, 1e-3), (7, 3e-9),
+    pytest.param(2, 1e-15, marks=pytest.mark.xfail(strict=True, reason=JITTERED_SIDE_LIMIT)),
+    pytest.param(0, 1e-11, marks=pytest.mark.xfail(strict=True, reason=JITTERED_SIDE_LIMIT)),
+    pytest.param(13, 1e-10, marks=pytest.mark.xfail(strict=True, reason=JITTERED_SIDE_LIMIT)),
+], ids=lambda v: f"{v:g}" if isinstance(v, float) else str(v))
+def test_jittered_lattice_hull(seed, eps):
+    """Small lattices jittered from 1e-15 to 1e-3 in hull mode, certified and consistent."""
+    c, r = _jittered_lattice(seed, eps)
     p = build_partition(c, r, None)
     check_structure(p, c, r, None)

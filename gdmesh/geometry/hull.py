@@ -103,8 +103,9 @@ def disc_hull(centres, radii) -> DiscHull:
         ahead = dist[tied] * np.sin(w[tied])  # distance along the tangent line
         k = int(tied[np.argmin(ahead)])
         end = theta + max(best, 0.0)
-        if end >= TWO_PI - 1e-9 and (k == start or end > TWO_PI + 1e-9):
-            # back at the start (discs tied at direction 0 come just before it)
+        if end >= TWO_PI - 1e-9 and (k == start or a == start or end > TWO_PI + 1e-9):
+            # back at the start (discs tied at direction 0 come just before it; on the start
+            # disc itself its arc runs on across direction 0, into the first one)
             if a == start:
                 arcs[0] = (theta - TWO_PI, arcs[0][1])
             else:
