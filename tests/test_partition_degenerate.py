@@ -947,10 +947,10 @@ def test_symmetric_four_discs_near_a_line(delta):
 
 
 JITTERED_SIDE_LIMIT = (
-    "hull mode, a small lattice jittered by 1e-15..1e-10: its side discs lie within the jitter of "
-    "the hull's straight sides, where disc_hull gives zero-length arcs to discs barely in or out, "
-    "and the walks of the sides' discs do not settle (24 of 300 hull cases of a sweep over "
-    "2..5-square and hexagonal lattices, seeds 0..29; none in box mode)")
+    "hull mode, a small lattice jittered by 1e-10: its side discs lie within the jitter of the "
+    "hull's straight sides (far vertices ~1e10 out, near the walks' 1e-10 far-vertex filter), and "
+    "the walks of the sides' discs do not settle (4 of 300 hull cases of a sweep over 2..5 square "
+    "and hexagonal lattices, seeds 0..29, jitter 0..1e-3, all at 1e-10; none in box mode)")
 
 
 SWEEP_EPS = (0, 1e-15, 1e-13, 1e-11, 1e-10, 1e-9, 3e-9, 1e-8, 1e-6, 1e-3)
@@ -987,9 +987,9 @@ def test_hull_arc_across_direction_zero_of_its_start_disc():
 
 @pytest.mark.parametrize("seed,eps", [
     (16, 1e-11), (26, 1e-11), (2, 1e-9), (5, 1e-6), (9, 1e-13), (11, 1e-3), (7, 3e-9),
-    pytest.param(2, 1e-15, marks=pytest.mark.xfail(strict=True, reason=JITTERED_SIDE_LIMIT)),
-    pytest.param(0, 1e-11, marks=pytest.mark.xfail(strict=True, reason=JITTERED_SIDE_LIMIT)),
+    (2, 1e-15), (0, 1e-11), (6, 1e-15), (14, 1e-11),
     pytest.param(13, 1e-10, marks=pytest.mark.xfail(strict=True, reason=JITTERED_SIDE_LIMIT)),
+    pytest.param(16, 1e-10, marks=pytest.mark.xfail(strict=True, reason=JITTERED_SIDE_LIMIT)),
 ], ids=lambda v: f"{v:g}" if isinstance(v, float) else str(v))
 def test_jittered_lattice_hull(seed, eps):
     """Small lattices jittered from 1e-15 to 1e-3 in hull mode, certified and consistent."""

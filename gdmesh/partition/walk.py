@@ -284,7 +284,8 @@ def _walk_chunk(sites, discs, cand, sectors, max_steps):
                     # the sector just left (possibly of zero length) is next a full turn later
                     came = np.flatnonzero(last_sec[r_] >= 0)
                     k_ = last_sec[r_[came]]
-                    d_sec[came, k_] = TWO_PI - np.mod(s[hs[came]] - sec_s[r_[came], k_], TWO_PI)
+                    # (measured with _ahead: back 1e-16 before a zero-length sector's start is not 2 pi after it)
+                    d_sec[came, k_] = TWO_PI - _ahead(s[hs[came]], sec_s[r_[came], k_])
                     k_sec = np.argmin(d_sec, axis=1)
                     d_sec = d_sec[np.arange(len(hs)), k_sec]
                     from_prev = cand[r_, sl[hs]] == sec_p[r_, k_sec]
