@@ -949,7 +949,7 @@ def test_symmetric_four_discs_near_a_line(delta):
 JITTERED_SIDE_LIMIT = (
     "hull mode, a small lattice jittered by 1e-10: its side discs lie within the jitter of the "
     "hull's straight sides (far vertices ~1e10 out, near the walks' 1e-10 far-vertex filter), and "
-    "the walks of the sides' discs do not settle (4 of 300 hull cases of a sweep over 2..5 square "
+    "the walks of the sides' discs do not settle (2 of 300 hull cases of a sweep over 2..5 square "
     "and hexagonal lattices, seeds 0..29, jitter 0..1e-3, all at 1e-10; none in box mode)")
 
 
@@ -989,7 +989,8 @@ def test_hull_arc_across_direction_zero_of_its_start_disc():
     (16, 1e-11), (26, 1e-11), (2, 1e-9), (5, 1e-6), (9, 1e-13), (11, 1e-3), (7, 3e-9),
     (2, 1e-15), (0, 1e-11), (6, 1e-15), (14, 1e-11),
     pytest.param(13, 1e-10, marks=pytest.mark.xfail(strict=True, reason=JITTERED_SIDE_LIMIT)),
-    pytest.param(16, 1e-10, marks=pytest.mark.xfail(strict=True, reason=JITTERED_SIDE_LIMIT)),
+    (16, 1e-10), (24, 1e-10),
+    pytest.param(20, 1e-10, marks=pytest.mark.xfail(strict=True, reason=JITTERED_SIDE_LIMIT)),
 ], ids=lambda v: f"{v:g}" if isinstance(v, float) else str(v))
 def test_jittered_lattice_hull(seed, eps):
     """Small lattices jittered from 1e-15 to 1e-3 in hull mode, certified and consistent."""

@@ -244,6 +244,16 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
         redo = np.zeros(n, bool)
         redo[todo] = True
         events.replace(redo, new)
+        if sectors is not None and len(new.hull_sites):
+            # a cell the hull says is bounded went to infinity: candidates are missing, or its
+            # far vertex (a side disc within ~1e-10 of a straight hull side, t ~ 1e10) was
+            # taken for infinity; from now on its far vertices count, as on the hull
+            astray = np.unique(new.hull_sites[:, 0])
+            astray = astray[~np.isfinite(sectors.start[astray, 0])]
+            if len(astray):
+                if sectors.far_ok is None:
+                    sectors.far_ok = np.zeros(n, bool)
+                sectors.far_ok[astray] = True
         reach = np.zeros(n)
         np.maximum.at(reach, new.vertex_sites[:, 0], new.vertex_t)
         reach_all[todo] = reach[todo]

@@ -95,6 +95,7 @@ class HullSectors:
     end: np.ndarray
     prev: np.ndarray
     next: np.ndarray
+    far_ok: np.ndarray | None = None  # (N,) bool: bounded cells whose far vertices count (see _walk_rounds)
 
     @classmethod
     def from_hull(cls, hull, n) -> "HullSectors":
@@ -195,6 +196,7 @@ def _walk_chunk(sites, discs, cand, sectors, max_steps):
     if hull_mode:
         sec_s, sec_e, sec_p, sec_q = (x[discs] for x in (sectors.start, sectors.end, sectors.prev, sectors.next))
         has_sec = np.isfinite(sec_s[:, 0])  # (padding is last)
+        far_ok = has_sec | (sectors.far_ok[discs] if sectors.far_ok is not None else False)
         last_sec = np.full(m, -1)  # the sector the walk came back from: not again within the turn
     steps = max_steps or (2 * kw + 8)
     valid = cand >= 0
@@ -246,7 +248,7 @@ def _walk_chunk(sites, discs, cand, sectors, max_steps):
             # there are missing candidates; their huge circles would make every disc one)
             nbj = np.sqrt(bjx * bjx + bjy * bjy)
             far = 1e-10 * nbj if not hull_mode else \
-                np.where(has_sec[rows], INF_ULPS * (np.abs(aj) + nbj), 1e-10 * nbj)
+                np.where(far_ok[rows], INF_ULPS * (np.abs(aj) + nbj), 1e-10 * nbj)
             usable &= inv_rho > far[:, None]
             # the first takeover ahead: ordered by a pseudo-angle (monotone in the angle,
             # no arctan2 per candidate), the two first measured exactly. The diamond angle
