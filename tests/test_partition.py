@@ -975,8 +975,10 @@ def test_fast_result_refused_by_its_certificate_is_redone_exactly(monkeypatch):
 @pytest.mark.parametrize("mode", ["hull", "box"])
 def test_without_the_circle_test_the_consistency_rounds_still_settle_exactly(monkeypatch, mode):
     """The layer under the fast test: with 3 candidates per disc and every unsure cell taken as
-    complete (no circle test at all), the walks' mutual confirmation still brings every cell
-    to the exact partition (or the certificate would refuse it)."""
+    complete (no circle test at all), the walks' mutual confirmation still flags every wrong
+    cell, so that the exact round redoes it: the rounds' result (no certificate fallback here)
+    is the exact partition. (The confirmation alone does not settle them: forbidding the exact
+    round makes this fail.)"""
     import gdmesh.partition.build as B
 
     c, r, box = _bench_lattice(2500, 0)

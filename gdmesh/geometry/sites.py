@@ -60,7 +60,7 @@ class Sites:
             size = max(size, self.box.size)
         return size
 
-    @property
+    @cached_property
     def magnitude(self) -> float:
         """Size of the coordinates: the input size, or the largest coordinate if
         larger (a point computed from them carries round-off of this size)."""

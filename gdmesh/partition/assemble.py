@@ -28,10 +28,8 @@ def merge_tolerance(sites) -> float:
 def site_channel_lists(channel_sites, v):
     """CSR (indptr, channels) of the channels of every site."""
     e = len(channel_sites)
-    ends = np.concatenate([channel_sites[:, 0], channel_sites[:, 1]])
-    order = stable_argsort(ends)
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(ends, minlength=v))]).astype(np.int64)
-    return indptr, np.concatenate([np.arange(e), np.arange(e)])[order].astype(np.int64)
+    indptr, order = site_index(np.concatenate([channel_sites[:, 0], channel_sites[:, 1]]), v)
+    return indptr, (order % e).astype(np.int64)
 
 
 def canonical_triples(triples):
@@ -88,6 +86,8 @@ def group_sort(group, key):
     q = np.minimum(((np.asarray(key, float) - lo) * scale).astype(np.int64), (1 << q_bits) - 1)
     packed = np.sort((group << (q_bits + i_bits)) | (q << i_bits) | np.arange(m))
     order = packed & ((1 << i_bits) - 1)
+    if hi == lo:  # one key: position order within a group is the answer
+        return order
     top = packed >> i_bits  # (group, q)
     same = top[1:] == top[:-1]
     if same.any():
@@ -104,13 +104,24 @@ def group_sort(group, key):
 
 
 def stable_argsort(keys):
-    """np.argsort(keys, kind="stable") for non-negative integers, from one sort of packed words where they fit."""
-    m = len(keys)
-    keys = np.asarray(keys, np.int64)
-    i_bits = max((m - 1).bit_length(), 1)
-    if m < 2 or keys.min() < 0 or int(keys.max()).bit_length() + i_bits > 63:
-        return np.argsort(keys, kind="stable")
-    return np.sort((keys << i_bits) | np.arange(m)) & ((1 << i_bits) - 1)
+    """np.argsort(keys, kind="stable") for integers (group_sort with no key)."""
+    return group_sort(keys, np.zeros(len(keys)))
+
+
+def site_index(sites_flat, v):
+    """CSR of the positions of each site 0..v-1 in ``sites_flat``: (indptr, positions)."""
+    return np.concatenate([[0], np.cumsum(np.bincount(sites_flat, minlength=v))]).astype(np.int64), \
+        stable_argsort(sites_flat)
+
+
+def _corner_after(f):
+    """Flat (triangle, corner) index 3 t + k -> 3 t + (k + 1) % 3."""
+    return f + np.where(f % 3 == 2, -2, 1)
+
+
+def _corner_before(f):
+    """Flat (triangle, corner) index 3 t + k -> 3 t + (k + 2) % 3."""
+    return f + np.where(f % 3 == 0, 2, -1)
 
 
 MERGE_ULPS = 64  # a far circle's centre is known to its last bits only: merged within this many ulps too
@@ -276,7 +287,7 @@ def assemble_channels(sites, tri, hull, events, label) -> dict:
         run = np.unique(np.concatenate([same, same + 1]))
         sub = order[run]
         c = cen[sub // 3]
-        u_self, u_prev = touch[sub] - c, pts[sub // 3, (sub % 3 + 1) % 3] - c
+        u_self, u_prev = touch[sub] - c, touch[_corner_after(sub)] - c
         tie = np.mod(np.arctan2(u_prev[:, 1], u_prev[:, 0]) - np.arctan2(u_self[:, 1], u_self[:, 0]), TWO_PI)
         order[run] = sub[np.lexsort((tie, param[sub], site[sub]))]
     site, prev, nxt, param = site[order], prev[order], nxt[order], param[order]
@@ -306,8 +317,8 @@ def assemble_channels(sites, tri, hull, events, label) -> dict:
     f0, f1 = order[j], order[sj]  # flat (triangle, corner) of a at both ends
     fin_t0, fin_t1 = f0 // 3, f1 // 3
     fin_range = np.stack([param[j], extent(site[j], param[j], param[sj])], 1)
-    b0 = f0 + np.where(f0 % 3 == 0, 2, -1)  # the corner before a's in t0
-    b1 = f1 + np.where(f1 % 3 == 2, -2, 1)  # the corner after a's in t1
+    b0 = _corner_before(f0)  # b's corner in t0
+    b1 = _corner_after(f1)  # b's corner in t1
     fin_corners = np.stack([touch[f0], touch[f1], touch[b1], touch[b0]], 1)
     fin_slots = np.concatenate([b0, f1])  # triangle sides (3 t + k: corners k, k + 1) they end at
     fin_sites = np.stack([site[j], nxt[j]], 1)
@@ -411,8 +422,8 @@ def _twins_agree(order, succ, joined) -> bool:
     pred[succ] = np.arange(m)
     fb = order[succ]
     # e is the corner k + 2 of s in T_a and k + 1 of s in T_b
-    e_in_b = at[fb + np.where(fb % 3 == 2, -2, 1)]
-    e_in_a = at[order + np.where(order % 3 == 0, 2, -1)]
+    e_in_b = at[_corner_after(fb)]
+    e_in_a = at[_corner_before(order)]
     j = joined
     ok_joined = (succ[e_in_b[j]] == e_in_a[j]).all() and joined[e_in_b[j]].all()
     o = ~joined

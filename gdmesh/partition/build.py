@@ -26,7 +26,7 @@ from gdmesh.errors import CertificateError, InputError
 from gdmesh.geometry.hull import disc_hull
 from gdmesh.geometry.sites import Sites, spatial_order
 from gdmesh.partition.assemble import (MAX_SITES, assemble_channels, assemble_triangles, canonical_triples, close_clusters,
-                                       group_sort, merge_tolerance, rotation_codes, site_channel_lists, stable_argsort,
+                                       group_sort, merge_tolerance, rotation_codes, site_channel_lists, site_index,
                                        triple_codes)
 from gdmesh.partition.certificate import certify
 from gdmesh.partition.model import Partition
@@ -374,8 +374,8 @@ class _Events:
         if len(p.vertex_t) < 1 << 16:
             return np.flatnonzero(mark[p.vertex_sites].any(axis=1))
         if self.by_site[k] is None:
-            flat = p.vertex_sites.reshape(-1)
-            self.by_site[k] = (stable_argsort(flat) // 3, np.r_[0, np.cumsum(np.bincount(flat, minlength=len(mark)))])
+            indptr, at = site_index(p.vertex_sites.reshape(-1), len(mark))
+            self.by_site[k] = (at // 3, indptr)
         rows, indptr = self.by_site[k]
         marked = np.flatnonzero(mark)
         lo, cnt = indptr[marked], indptr[marked + 1] - indptr[marked]
