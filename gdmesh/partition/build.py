@@ -161,16 +161,16 @@ def _candidates(tree, sites, discs, k, extra):
     return np.concatenate([cand, extra], axis=1), bound
 
 
-def _walk_compact(sites, discs, cand, sectors):
+def _walk_compact(sites, discs, cand, sectors, far=None):
     """Walk rows grouped by their number of candidates, each group trimmed to it
-    (``sectors``: the hull's, in hull mode; None in a box)."""
+    (``sectors``: the hull's, in hull mode; None in a box; ``far``: see walk)."""
     cand = -np.sort(-cand, axis=1)  # valid entries (>= 0) first, -1 padding last
     width = (cand >= 0).sum(axis=1)
     parts = []
     for w in np.unique(width):
         rows = np.flatnonzero(width == w)
         parts.append(walk(sites, discs[rows], cand[rows, :max(w, 1)], sectors is not None,
-                          max_steps=2 * int(w) + 16, sectors=sectors))
+                          max_steps=2 * int(w) + 16, sectors=sectors, far=far))
     return WalkResult.concat(parts)
 
 
@@ -217,6 +217,7 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
     else:
         extra = _hull_neighbours(hull, n)
     sectors = None if hull is None else HullSectors.from_hull(hull, n)
+    far = np.zeros(n, bool)  # bounded cells (per the hull) that walked off to infinity
     todo = np.arange(n)
     events = _Events()
     required: dict = {}
@@ -239,7 +240,7 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
         for rows, cand in groups:
             if required:
                 cand = np.concatenate([cand, _pad([sorted(required.get(int(d), ())) for d in todo[rows]])], axis=1)
-            parts.append(_walk_compact(sites, todo[rows], cand, sectors))
+            parts.append(_walk_compact(sites, todo[rows], cand, sectors, far))
         new = WalkResult.concat(parts)
         redo = np.zeros(n, bool)
         redo[todo] = True
@@ -249,11 +250,7 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
             # far vertex (a side disc within ~1e-10 of a straight hull side, t ~ 1e10) was
             # taken for infinity; from now on its far vertices count, as on the hull
             astray = np.unique(new.hull_sites[:, 0])
-            astray = astray[~np.isfinite(sectors.start[astray, 0])]
-            if len(astray):
-                if sectors.far_ok is None:
-                    sectors.far_ok = np.zeros(n, bool)
-                sectors.far_ok[astray] = True
+            far[astray[~np.isfinite(sectors.start[astray, 0])]] = True
         reach = np.zeros(n)
         np.maximum.at(reach, new.vertex_sites[:, 0], new.vertex_t)
         reach_all[todo] = reach[todo]

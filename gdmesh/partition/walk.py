@@ -95,7 +95,6 @@ class HullSectors:
     end: np.ndarray
     prev: np.ndarray
     next: np.ndarray
-    far_ok: np.ndarray | None = None  # (N,) bool: bounded cells whose far vertices count (see _walk_rounds)
 
     @classmethod
     def from_hull(cls, hull, n) -> "HullSectors":
@@ -166,11 +165,13 @@ def _leave_and_back(out_h, acc, slot, angle, done, i, r_, j, s_end, d_end, d_bac
 
 
 def walk(sites, discs, candidates, hull_mode: bool, max_steps: int | None = None,
-         sectors: HullSectors | None = None) -> WalkResult:
+         sectors: HullSectors | None = None, far=None) -> WalkResult:
     """Walk the cells of ``discs`` (M,) against their ``candidates`` (M, K) (-1 = none).
 
     In hull mode the cells are unbounded on their ``sectors`` (default: those of
     disc_hull(sites)); a sector's previous and next discs must be candidates.
+    ``far`` (a bool per disc): cells the hull says are bounded whose far vertices
+    count all the same (only round-off is at infinity, as on the hull).
     Chunks are independent and run on all cores (numpy releases the GIL); the
     result does not depend on the number of threads.
     """
@@ -179,8 +180,9 @@ def walk(sites, discs, candidates, hull_mode: bool, max_steps: int | None = None
         sectors = HullSectors.from_hull(disc_hull(sites.centres, sites.radii), sites.n_discs)
     chunk = max(1, (1 << 16) // max(candidates.shape[1], 1))  # rows x candidates stays cache-sized
     starts = range(0, max(len(discs), 1), chunk)
+    far = np.zeros(sites.n_discs, bool) if far is None else far
     job = lambda s: _walk_chunk(sites, discs[s:s + chunk], candidates[s:s + chunk], sectors if hull_mode else None,
-                                max_steps)
+                                max_steps, far[discs[s:s + chunk]])
     workers = min(os.cpu_count() or 1, len(starts))
     if workers > 1:
         with ThreadPoolExecutor(workers) as pool:
@@ -190,13 +192,13 @@ def walk(sites, discs, candidates, hull_mode: bool, max_steps: int | None = None
     return WalkResult.concat(parts)
 
 
-def _walk_chunk(sites, discs, cand, sectors, max_steps):
+def _walk_chunk(sites, discs, cand, sectors, max_steps, far):
     m, kw = cand.shape
     hull_mode = sectors is not None
     if hull_mode:
         sec_s, sec_e, sec_p, sec_q = (x[discs] for x in (sectors.start, sectors.end, sectors.prev, sectors.next))
         has_sec = np.isfinite(sec_s[:, 0])  # (padding is last)
-        far_ok = has_sec | (sectors.far_ok[discs] if sectors.far_ok is not None else False)
+        far_ok = has_sec | far
         last_sec = np.full(m, -1)  # the sector the walk came back from: not again within the turn
     steps = max_steps or (2 * kw + 8)
     valid = cand >= 0
