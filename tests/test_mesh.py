@@ -887,3 +887,28 @@ def test_contacts_are_the_pairs_validation_calls_touching(gap, touching):
     pair = np.flatnonzero((part.channel_sites[:, 0] < 2) & (part.channel_sites[:, 1] < 2))
     assert len(pair) == 1
     assert np.isfinite(_contacts(part, pair)[0]) == touching
+
+
+@pytest.mark.parametrize("bad_checks,raises", [(6, False), (7, True)])
+def test_quad_refine_checks_its_last_refinement(monkeypatch, bad_checks, raises):
+    """Hull mode samples the channel quads' det J and refines up to 6 times: the 6th refinement
+    is checked too (a mesh bad after 6 checks but good after the 6th refinement is kept), and
+    a mesh still bad then is refused, not returned."""
+    import gdmesh.mesh.build as MB
+
+    inc = read_inclusions(str(SAMPLES / "fig4_bimodal.json"))
+    part = build_partition(inc.centres, inc.radii, None)
+    real, calls = MB.jacobian_range, []
+
+    def jac(*a, **k):
+        calls.append(1)
+        jmin, jmax = real(*a, **k)
+        return (np.minimum(jmin, -1.0) if len(calls) <= bad_checks else jmin), jmax
+
+    monkeypatch.setattr(MB, "jacobian_range", jac)
+    if raises:
+        with pytest.raises(MB.MeshError, match="after 6 refinements"):
+            build_mesh(part, order=2)
+    else:
+        build_mesh(part, order=2)
+    assert len(calls) == 7

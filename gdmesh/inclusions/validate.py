@@ -28,6 +28,11 @@ class Validation:
     touching_box: np.ndarray  # (K,) int, discs touching a box side
 
 
+def coordinate_scale(centres, radii) -> float:
+    """The size of the coordinates that gap_tolerance's round-off term scales with."""
+    return float(np.abs(centres).max() + radii.max())
+
+
 def gap_tolerance(radii_sum, scale):
     """Gap below which two surfaces count as touching: relative to the radii,
     plus the round-off of coordinates of size ``scale``."""
@@ -91,7 +96,7 @@ def validate(inc: InclusionSet) -> Validation:
     bad = np.flatnonzero(r <= 0)
     if len(bad):
         raise InputError(f"{inc.locate(int(bad[0]))}: radius must be > 0 (got {r[bad[0]]:g})")
-    scale = float(np.abs(c).max() + r.max())
+    scale = coordinate_scale(c, r)
     touching_box = np.empty(0, np.int64)
     if inc.box is not None:
         b = inc.box

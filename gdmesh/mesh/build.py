@@ -75,7 +75,7 @@ from scipy.sparse.csgraph import connected_components
 
 from gdmesh.elements.maps import channel_map, triangle_map
 from gdmesh.errors import GdmeshError, InputError
-from gdmesh.inclusions.validate import gap_tolerance
+from gdmesh.inclusions.validate import coordinate_scale, gap_tolerance
 from gdmesh.geometry.bisector import channel_points
 from gdmesh.geometry.sites import SIDE_NAMES
 from gdmesh.mesh.quality import edge_columns, jacobian_range, triangles_certainly_valid
@@ -204,7 +204,7 @@ def _layers_for(part, pc, ps0, ps1, n_sub, corner_channels, box_corners, h):
         pts = part.channel_corners[e]
         corner = box_corners[np.argmin(np.linalg.norm(box_corners[:, None] - pts[None], axis=2).min(axis=1))]
         longest = max(longest, float(np.linalg.norm(pts - corner, axis=1).max()))
-    return max(1, int(np.ceil(longest / h * (1 + 1e-9))))
+    return max(1, int(_ceil(longest / h)))
 
 
 CONTACT_RTOL = 1e-9  # hull-end points closer than this (times the input size) are one point
@@ -237,7 +237,7 @@ def _contacts(part, ch):
         sc = np.where(b < nd, s_disc, s_side)
     else:
         gap, sc = gap_disc, s_disc
-    scale = float(np.abs(sites.centres).max() + sites.radii.max())  # validate's
+    scale = coordinate_scale(sites.centres, sites.radii)
     hit = disc_a & (gap <= gap_tolerance(np.where(b < nd, ra + sites.radii[bi], ra), scale))
     # into [alpha, beta]: the range is a counterclockwise arc from alpha
     sc = rng[:, 0] + np.mod(sc - rng[:, 0], 2 * np.pi)
@@ -281,7 +281,7 @@ def _quad_refine(part, pc, ps0, ps1, n_sub, K, order, start_c, end_c, hl, hh, ro
     ref, _ = reference_nodes("quad", order)
     n_sub = n_sub.copy()
     pending = np.arange(len(pc))
-    for _ in range(rounds):
+    for done in range(rounds + 1):  # the last pass only checks the last refinement
         e_pos, i_of, nn = _layer_cells(n_sub, pending)
         lo, hi = hl[e_pos], hh[e_pos]
         skip = ((start_c[e_pos] | lo) & (i_of == 0)) | ((end_c[e_pos] | hi) & (i_of + 1 == nn))
@@ -300,10 +300,10 @@ def _quad_refine(part, pc, ps0, ps1, n_sub, K, order, start_c, end_c, hl, hh, ro
         bad = np.unique(e_pos[cell][sc[~(jmin > 0)]])
         if not len(bad):
             break
+        if done == rounds:
+            raise MeshError(f"channel quads still inverted after {rounds} refinements")
         n_sub[bad] = _doubled(n_sub[bad], hl[bad], hh[bad])
         pending = bad
-    else:
-        raise MeshError(f"channel quads still inverted after {rounds} refinements")
     return n_sub
 
 
@@ -742,7 +742,7 @@ def build_mesh(part, order: int = 2, max_angle: float | None = None, layers: int
     # on the spoke of boundary vertex v; the innermost cell is a small fan triangle, each ring
     # cell (a curved quad in the polar parameters) is cut into two triangles
     R_disc = np.ones(nd, np.int64) if size is None else np.maximum(
-        1, np.ceil(sites.radii / h_arc * (1 + 1e-9))).astype(np.int64)
+        1, _ceil(sites.radii / h_arc)).astype(np.int64)
     R = R_disc[f_disc]
     # keyed by (disc, boundary vertex): a contact point is a boundary vertex of two discs
     span = np.int64(next_id + 1)
