@@ -306,10 +306,11 @@ def test_cli_json_and_table():
     assert "dofs" in v.stderr and v.stdout == t.stdout
 
 
-def test_cli_layers_and_max_angle_change_the_mesh():
+@pytest.mark.parametrize("option", [("--layers", "2"), ("--max-angle", "15")])
+def test_cli_layers_and_max_angle_change_the_mesh(option):
+    """Each option on its own reaches the mesh (more cells) and leaves k to the discretization error."""
     base = json.loads(run("conductivity", SAMPLES / "unit_cell.json", "--contrast", "5", "--json").stdout)
-    more = json.loads(run("conductivity", SAMPLES / "unit_cell.json", "--contrast", "5", "--json", "--layers", "2",
-                          "--max-angle", "15").stdout)
+    more = json.loads(run("conductivity", SAMPLES / "unit_cell.json", "--contrast", "5", "--json", *option).stdout)
     assert more["cells"] > base["cells"]
     assert more["effective_conductivity"][0][0] == pytest.approx(base["effective_conductivity"][0][0], rel=1e-3)
 
