@@ -14,6 +14,7 @@ from gdmesh.cli.options import (box_option, input_argument, input_format_option,
                                 max_angle_option, order_option, size_option)
 from gdmesh.conductivity import mesh_conductivity
 from gdmesh.errors import InputError
+from gdmesh.generate import achieved_fraction
 from gdmesh.mesh import build_mesh
 from gdmesh.mesh.build import default_max_angle
 from gdmesh.partition.build import build_partition
@@ -66,8 +67,7 @@ def command(input, contrast, order, max_angle, size, layers, as_json, box, input
     log.info("conductivity: partition and mesh %.2f s (order %d, max angle %g deg, %d layer(s))", t1 - t0,
              order, deg, mesh.stats["layers"])
     res = mesh_conductivity(mesh, inc.box, contrast)
-    b = inc.box
-    fraction = float(np.pi * np.sum(inc.radii ** 2) / b.area)
+    fraction = achieved_fraction(inc)
     if as_json:
         click.echo(json.dumps({"effective_conductivity": res.tensor, "cells": res.cells, "dofs": res.dofs,
                                "boundary_conditions": res.boundary_conditions, "contrast": contrast,
