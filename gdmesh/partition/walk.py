@@ -32,11 +32,13 @@ All discs walk in lockstep, vectorized; rows that are done drop out.
 
 from __future__ import annotations
 
+import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from gdmesh.geometry.hull import ANGLE_TOL as HULL_ANGLE_TOL
 
@@ -145,25 +147,6 @@ def positive_arc(a, b):
     return phi, w
 
 
-def _ahead(angle, start):
-    """Counterclockwise advance from start to angle, in (-ANGLE_TOL, 2 pi - ANGLE_TOL]."""
-    return np.mod(angle - start + ANGLE_TOL, TWO_PI) - ANGLE_TOL
-
-
-def _leave_and_back(out_h, acc, slot, angle, done, i, r_, j, s_end, d_end, d_back, q, q_slot):
-    """Rows r_ (discs i): the edge with j leaves to infinity at s_end (d_end ahead), the one
-    with q (candidate slot q_slot) comes back d_back later; events past the full turn are dropped."""
-    keep_end = acc[r_] + d_end <= TWO_PI
-    keep_back = acc[r_] + d_end + d_back <= TWO_PI
-    out_h.append((np.concatenate([np.stack([i, j], 1)[keep_end], np.stack([i, q], 1)[keep_back]]),
-                  np.concatenate([s_end[keep_end], (s_end + d_back)[keep_back]]),
-                  np.concatenate([np.ones(keep_end.sum(), np.int8), -np.ones(keep_back.sum(), np.int8)])))
-    acc[r_] += d_end + d_back
-    slot[r_] = q_slot
-    angle[r_] = s_end + d_back
-    done[r_[acc[r_] > TWO_PI]] = True
-
-
 def walk(sites, discs, candidates, hull_mode: bool, max_steps: int | None = None,
          sectors: HullSectors | None = None, far=None) -> WalkResult:
     """Walk the cells of ``discs`` (M,) against their ``candidates`` (M, K) (-1 = none).
@@ -192,157 +175,289 @@ def walk(sites, discs, candidates, hull_mode: bool, max_steps: int | None = None
     return WalkResult.concat(parts)
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _mod2pi(x):
+    # numpy's float mod: the sign of the divisor
+    return x % TWO_PI
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _ahead1(angle, start):
+    return _mod2pi(angle - start + ANGLE_TOL) - ANGLE_TOL
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _positive_arc(a, bx, by):
+    nb = math.hypot(bx, by)
+    phi = math.atan2(by, bx)
+    c = -a / max(nb, 1e-300)
+    c = min(max(c, -1.0), 1.0)
+    return phi, math.acos(c)
+
+
 def _walk_chunk(sites, discs, cand, sectors, max_steps, far):
     m, kw = cand.shape
-    hull_mode = sectors is not None
-    if hull_mode:
-        sec_s, sec_e, sec_p, sec_q = (x[discs] for x in (sectors.start, sectors.end, sectors.prev, sectors.next))
-        has_sec = np.isfinite(sec_s[:, 0])  # (padding is last)
-        far_ok = has_sec | far
-        last_sec = np.full(m, -1)  # the sector the walk came back from: not again within the turn
-    steps = max_steps or (2 * kw + 8)
-    valid = cand >= 0
-    with np.errstate(invalid="ignore", divide="ignore"):  # padding rows, masked next
-        a, b = sinusoids(sites, discs[:, None], np.where(valid, cand, 0))
-    a = np.where(valid, a, -np.inf)  # never on the envelope
-    b = np.where(valid[..., None], b, 0.0)
-    # start: the direction of the nearest candidate, where its sinusoid is highest
-    nb = np.sqrt(b[..., 0] ** 2 + b[..., 1] ** 2)
-    slot = np.argmax(np.where(valid, a + nb, -np.inf), axis=1)
-    rows_all = np.arange(m)
-    angle = np.arctan2(b[rows_all, slot, 1], b[rows_all, slot, 0])
-    acc = np.zeros(m)
-    done = np.zeros(m, bool)
-    failed = ~valid.any(axis=1)
-    done |= failed
-    out_v, out_h = [], []
-    rows = rows_all
-    with np.errstate(invalid="ignore", divide="ignore"):  # padding and 'no takeover' entries are masked
-        for _ in range(steps):
-            rows = rows[~done[rows]]
-            if not len(rows):
-                break
-            nr = len(rows)
-            ar = np.arange(nr)
-            s, sl = angle[rows], slot[rows]
-            A, B = (a, b) if nr == m else (a[rows], b[rows])  # no copy while every row walks
-            aj, bj = A[ar, sl], B[ar, sl]
-            # in the frame of s' = s - ANGLE_TOL: there the angle ahead is the angle itself
-            cs, sn = np.cos(s - ANGLE_TOL), np.sin(s - ANGLE_TOL)
-            bjx, bjy = cs * bj[:, 0] + sn * bj[:, 1], cs * bj[:, 1] - sn * bj[:, 0]
-            dbx = cs[:, None] * B[..., 0] + sn[:, None] * B[..., 1] - bjx[:, None]
-            dby = cs[:, None] * B[..., 1] - sn[:, None] * B[..., 0] - bjy[:, None]
-            ndb2 = dbx * dbx + dby * dby
-            inv = 1.0 / np.sqrt(ndb2)
-            # takeover exists where |a_j - a_k| <= |b_k - b_j| (never for k = j: 0 * inf)
-            cosw = (aj[:, None] - A) * inv
-            usable = np.abs(cosw) <= 1.0 + 1e-12
-            usable[ar, sl] = False
-            cosw = np.clip(cosw, -1.0, 1.0)
-            sinw = np.sqrt(1.0 - cosw * cosw) * inv
-            cosw *= inv
-            # u at the takeover: (b_k - b_j) / |.| rotated clockwise by w
-            ux, uy = cosw * dbx + sinw * dby, cosw * dby - sinw * dbx
-            inv_rho = aj[:, None] + bjx[:, None] * ux + bjy[:, None] * uy
-            # 1/rho at round-off level is a vertex at infinity (collinear equal discs), not a
-            # vertex. On a hull disc the hull decides what is at infinity (its sectors), so
-            # only round-off is; a cell the hull says is bounded keeps 1e-10 (far vertices
-            # there are missing candidates; their huge circles would make every disc one)
-            nbj = np.sqrt(bjx * bjx + bjy * bjy)
-            far = 1e-10 * nbj if not hull_mode else \
-                np.where(far_ok[rows], INF_ULPS * (np.abs(aj) + nbj), 1e-10 * nbj)
-            usable &= inv_rho > far[:, None]
-            # the first takeover ahead: ordered by a pseudo-angle (monotone in the angle,
-            # no arctan2 per candidate), the two first measured exactly. The diamond angle
-            # (1 - x / (|x| + |y|) above the axis, 3 + x / (|x| + |y|) below) has slope >= 1/2
-            # everywhere; uy itself is flat at 90 degrees, where two takeovers 1e-9 apart
-            # (a near co-circular lattice cell, seen from a corner disc) rounded to one value
-            q = ux / (np.abs(ux) + np.abs(uy))
-            pseudo = np.where(usable, np.where(uy >= 0, 1.0 - q, 3.0 + q), np.inf)
-            kk = np.argmin(pseudo, axis=1)
-            ukx, uky = ux[ar, kk], uy[ar, kk]
-            d_best = np.where(np.isfinite(pseudo[ar, kk]), np.mod(np.arctan2(uky, ukx), TWO_PI) - ANGLE_TOL, np.inf)
-            if pseudo.shape[1] > 1:
-                pseudo[ar, kk] = np.inf
-                k2 = np.argmin(pseudo, axis=1)
-                d_two = np.where(np.isfinite(pseudo[ar, k2]),
-                                 np.mod(np.arctan2(uy[ar, k2], ux[ar, k2]), TWO_PI) - ANGLE_TOL, np.inf)
-                tie = d_two - d_best < TIE_TOL  # inf - inf: nothing ahead
+    if sectors is not None:
+        sec = tuple(np.ascontiguousarray(x[discs]) for x in (sectors.start, sectors.end, sectors.prev, sectors.next))
+    else:
+        sec = (np.full((m, 1), np.inf),) * 2 + (np.full((m, 1), -1, np.int64),) * 2
+    out = _walk_rows(sites.centres, sites.radii, sites.normals, np.asarray(sites.offsets, float), sites.n_discs,
+                     np.asarray(discs, np.int64), np.ascontiguousarray(cand, np.int64), sectors is not None,
+                     *sec, np.asarray(far, np.bool_), max_steps or (2 * kw + 8))
+    vs, vx, vt, vtie, hs, ha, hk, failed = out
+    return WalkResult(vs, vx, vt, vtie, hs, ha, hk, discs[failed])
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode, sec_s, sec_e, sec_p, sec_q,
+              far, steps):
+    m, kw = cand.shape
+    n_sec = sec_s.shape[1]
+    cap_v = m * steps
+    cap_h = 2 * m * steps if hull_mode else 0
+    v_sites = np.empty((cap_v, 3), np.int64)
+    v_x = np.empty((cap_v, 2))
+    v_t = np.empty(cap_v)
+    v_tie = np.empty(cap_v, np.bool_)
+    h_sites = np.empty((cap_h, 2), np.int64)
+    h_angle = np.empty(cap_h)
+    h_kind = np.empty(cap_h, np.int8)
+    failed = np.zeros(m, np.bool_)
+    A = np.empty(kw)
+    Bx = np.empty(kw)
+    By = np.empty(kw)
+    ux = np.empty(kw)
+    uy = np.empty(kw)
+    inv_rho = np.empty(kw)
+    pseudo = np.empty(kw)
+    d_sec_row = np.empty(max(n_sec, 1))
+    nv = 0
+    nh = 0
+    for r in range(m):
+        i = discs[r]
+        cx, cy, ri = centres[i, 0], centres[i, 1], radii[i]
+        any_valid = False
+        for k in range(kw):
+            c = cand[r, k]
+            if c < 0:
+                A[k] = -np.inf
+                Bx[k] = 0.0
+                By[k] = 0.0
+                continue
+            any_valid = True
+            if c < n_discs:
+                dx = centres[c, 0] - cx
+                dy = centres[c, 1] - cy
+                dr = radii[c] - ri
+                mm = dx * dx + dy * dy - dr * dr
+                A[k] = 2.0 * dr / mm
+                t2 = 2.0 / mm
+                Bx[k] = t2 * dx
+                By[k] = t2 * dy
             else:
-                tie = np.zeros(nr, bool)
-            to_inf = np.zeros(nr, bool)
+                w = c - n_discs
+                nx, ny = normals[w, 0], normals[w, 1]
+                h = cx * nx + cy * ny - offsets[w] + ri
+                A[k] = 1.0 / h
+                Bx[k] = -nx / h
+                By[k] = -ny / h
+        if not any_valid:
+            failed[r] = True
+            continue
+        # start: the direction of the nearest candidate, where its sinusoid is highest
+        slot = 0
+        best = -np.inf
+        for k in range(kw):
+            if cand[r, k] >= 0:
+                val = A[k] + math.sqrt(Bx[k] * Bx[k] + By[k] * By[k])
+                if val > best:
+                    best = val
+                    slot = k
+        angle = math.atan2(By[slot], Bx[slot])
+        acc = 0.0
+        done = False
+        has_sec = hull_mode and np.isfinite(sec_s[r, 0])
+        far_ok = has_sec or far[r]
+        last_sec = -1
+        for _step in range(steps):
+            if done:
+                break
+            s = angle
+            sl = slot
+            aj = A[sl]
+            cs = math.cos(s - ANGLE_TOL)
+            sn = math.sin(s - ANGLE_TOL)
+            bjx = cs * Bx[sl] + sn * By[sl]
+            bjy = cs * By[sl] - sn * Bx[sl]
+            nbj = math.sqrt(bjx * bjx + bjy * bjy)
+            if hull_mode and far_ok:
+                far_thr = INF_ULPS * (abs(aj) + nbj)
+            else:
+                far_thr = 1e-10 * nbj
+            kk = -1
+            k2 = -1
+            for k in range(kw):
+                dbx = cs * Bx[k] + sn * By[k] - bjx
+                dby = cs * By[k] - sn * Bx[k] - bjy
+                ndb2 = dbx * dbx + dby * dby
+                inv = 1.0 / math.sqrt(ndb2)
+                cosw = (aj - A[k]) * inv
+                usable = abs(cosw) <= 1.0 + 1e-12 and k != sl
+                cosw = min(max(cosw, -1.0), 1.0)
+                sinw = math.sqrt(1.0 - cosw * cosw) * inv
+                cosw *= inv
+                x_ = cosw * dbx + sinw * dby
+                y_ = cosw * dby - sinw * dbx
+                ux[k] = x_
+                uy[k] = y_
+                ir = aj + bjx * x_ + bjy * y_
+                inv_rho[k] = ir
+                usable = usable and ir > far_thr
+                if usable:
+                    q = x_ / (abs(x_) + abs(y_))
+                    p = 1.0 - q if y_ >= 0 else 3.0 + q
+                else:
+                    p = np.inf
+                pseudo[k] = p
+                # the two first (argmin order: first index wins ties)
+                if kk < 0 or p < pseudo[kk]:
+                    k2 = kk
+                    kk = k
+                elif k2 < 0 or p < pseudo[k2]:
+                    k2 = k
+            ukx, uky = ux[kk], uy[kk]
+            if np.isfinite(pseudo[kk]):
+                d_best = _mod2pi(math.atan2(uky, ukx)) - ANGLE_TOL
+            else:
+                d_best = np.inf
+            tie = False
+            if kw > 1:
+                if np.isfinite(pseudo[k2]):
+                    d_two = _mod2pi(math.atan2(uy[k2], ux[k2])) - ANGLE_TOL
+                else:
+                    d_two = np.inf
+                tie = d_two - d_best < TIE_TOL
+            to_inf = False
+            go_fr = False
+            go_hs = False
+            d_end = 0.0
+            k_sec = -1
+            d_sec = 0.0
             if hull_mode:
-                # bounded per the hull: an end of j's positive arc (missing candidates) is
-                # followed as before; its unmatched events send the cell back
-                fr = np.flatnonzero(~has_sec[rows])
-                if len(fr):
-                    phi, w = positive_arc(aj[fr], bj[fr])
-                    d_end = _ahead(phi + w, s[fr])
-                    go = d_best[fr] > d_end
-                    to_inf[fr[go]] = True
-                    fr, d_end = fr[go], d_end[go]
-                hs = np.flatnonzero(has_sec[rows])
-                if len(hs):
-                    r_ = rows[hs]
-                    d_sec = np.where(np.isfinite(sec_s[r_]), _ahead(sec_s[r_], s[hs, None]), np.inf)
-                    # the sector just left (possibly of zero length) is next a full turn later
-                    came = np.flatnonzero(last_sec[r_] >= 0)
-                    k_ = last_sec[r_[came]]
-                    # (measured with _ahead: back 1e-16 before a zero-length sector's start is not 2 pi after it)
-                    d_sec[came, k_] = TWO_PI - _ahead(s[hs[came]], sec_s[r_[came], k_])
-                    k_sec = np.argmin(d_sec, axis=1)
-                    d_sec = d_sec[np.arange(len(hs)), k_sec]
-                    from_prev = cand[r_, sl[hs]] == sec_p[r_, k_sec]
-                    go = np.isfinite(d_sec) & ((d_best[hs] >= d_sec) | (from_prev & (d_best[hs] > d_sec - SECTOR_TOL)))
-                    to_inf[hs[go]] = True
-                    hs, k_sec, d_sec = hs[go], k_sec[go], d_sec[go]
-            # a takeover at the very point of the previous one ends a co-circular chain
-            tie |= (np.abs(d_best) < TIE_TOL) & (acc[rows] > 0)
+                if not has_sec:
+                    phi, w = _positive_arc(aj, Bx[sl], By[sl])
+                    d_end = _ahead1(phi + w, s)
+                    if d_best > d_end:
+                        to_inf = True
+                        go_fr = True
+                else:
+                    for q_ in range(n_sec):
+                        if np.isfinite(sec_s[r, q_]):
+                            d_sec_row[q_] = _ahead1(sec_s[r, q_], s)
+                        else:
+                            d_sec_row[q_] = np.inf
+                    if last_sec >= 0:
+                        d_sec_row[last_sec] = TWO_PI - _ahead1(s, sec_s[r, last_sec])
+                    k_sec = 0
+                    for q_ in range(1, n_sec):
+                        if d_sec_row[q_] < d_sec_row[k_sec]:
+                            k_sec = q_
+                    d_sec = d_sec_row[k_sec]
+                    from_prev = cand[r, sl] == sec_p[r, k_sec]
+                    if np.isfinite(d_sec) and (d_best >= d_sec or (from_prev and d_best > d_sec - SECTOR_TOL)):
+                        to_inf = True
+                        go_hs = True
+            if abs(d_best) < TIE_TOL and acc > 0:
+                tie = True
             finite = np.isfinite(d_best)
-            vtx = ~to_inf & finite & (acc[rows] + d_best <= TWO_PI)
-            sel = np.flatnonzero(vtx)
-            if len(sel):
-                c_, s_ = cs[sel], sn[sel]  # back from the frame of s'
-                u = np.stack([c_ * ukx[sel] - s_ * uky[sel], s_ * ukx[sel] + c_ * uky[sel]], 1)
-                rho = 1.0 / inv_rho[sel, kk[sel]]
-                i = discs[rows[sel]]
-                out_v.append((np.stack([i, cand[rows[sel], sl[sel]], cand[rows[sel], kk[sel]]], 1),
-                              sites.centres[i] + rho[:, None] * u, rho - sites.radii[i], tie[sel]))
-            closed = ~to_inf & finite & (acc[rows] + d_best > TWO_PI)
-            slot[rows[vtx]] = kk[vtx]
-            angle[rows[vtx]] = s[vtx] + d_best[vtx]
-            acc[rows[vtx]] += d_best[vtx]
-            stuck = ~to_inf & ~finite  # no event at all: the candidates cannot close the cell
-            failed[rows[stuck]] = True
-            done[rows[closed | stuck]] = True
-            if hull_mode and len(fr):
-                sel = fr
-                r_ = rows[sel]
-                s_end = s[sel] + d_end
-                phi_k, w_k = positive_arc(A[sel], B[sel])
-                d_start = np.where(np.isfinite(A[sel]), _ahead(phi_k - w_k, s_end[:, None]), np.inf)
-                # ties (discs on one tangent line): the one rising fastest comes first
-                first = d_start.min(axis=1)
-                s_b = s_end + np.maximum(first, 0.0)
-                rise = B[sel, :, 0] * -np.sin(s_b)[:, None] + B[sel, :, 1] * np.cos(s_b)[:, None]
-                back = np.argmax(np.where(d_start <= first[:, None] + TIE_TOL, rise, -np.inf), axis=1)
-                _leave_and_back(out_h, acc, slot, angle, done, discs[r_], r_, cand[r_, sl[sel]], s_end, d_end,
-                                d_start[np.arange(len(sel)), back], cand[r_, back], back)
-            if hull_mode and len(hs):
-                # the edge with the current site leaves to infinity at the sector's start
-                # and the one with the sector's next disc comes back at its end
-                r_ = rows[hs]
-                q = sec_q[r_, k_sec]
-                is_q = cand[r_] == q[:, None]
-                missing = ~is_q.any(axis=1)  # (hull neighbours are candidates: not expected)
-                failed[r_[missing]] = True
-                done[r_[missing]] = True
-                last_sec[r_] = k_sec
-                _leave_and_back(out_h, acc, slot, angle, done, discs[r_], r_, cand[r_, sl[hs]], s[hs] + d_sec, d_sec,
-                                sec_e[r_, k_sec] - sec_s[r_, k_sec], q, np.argmax(is_q, axis=1))
-    failed |= ~done
-    e = WalkResult.empty()
-    vs, vx, vt, vtie = (np.concatenate(p) for p in zip(*out_v)) if out_v else \
-        (e.vertex_sites, e.vertex_x, e.vertex_t, e.vertex_tie)
-    hs, ha, hk = (np.concatenate(p) for p in zip(*out_h)) if out_h else (e.hull_sites, e.hull_angle, e.hull_kind)
-    return WalkResult(vs.astype(np.int64), vx, vt, vtie, hs.astype(np.int64), ha, hk, discs[failed])
+            if not to_inf and finite and acc + d_best <= TWO_PI:
+                rho = 1.0 / inv_rho[kk]
+                v_sites[nv, 0] = i
+                v_sites[nv, 1] = cand[r, sl]
+                v_sites[nv, 2] = cand[r, kk]
+                v_x[nv, 0] = cx + rho * (cs * ukx - sn * uky)
+                v_x[nv, 1] = cy + rho * (sn * ukx + cs * uky)
+                v_t[nv] = rho - ri
+                v_tie[nv] = tie
+                nv += 1
+                slot = kk
+                angle = s + d_best
+                acc += d_best
+            elif not to_inf and finite:  # closed: the next takeover is past the full turn
+                done = True
+            elif not to_inf:  # no event at all: the candidates cannot close the cell
+                failed[r] = True
+                done = True
+            if go_fr:
+                s_end = s + d_end
+                first = np.inf
+                for k in range(kw):
+                    if np.isfinite(A[k]):
+                        phi_k, w_k = _positive_arc(A[k], Bx[k], By[k])
+                        pseudo[k] = _ahead1(phi_k - w_k, s_end)  # (reused: d_start)
+                    else:
+                        pseudo[k] = np.inf
+                    first = min(first, pseudo[k])
+                s_b = s_end + max(first, 0.0)
+                sb_s, sb_c = math.sin(s_b), math.cos(s_b)
+                back = 0
+                best = -np.inf
+                for k in range(kw):
+                    val = Bx[k] * -sb_s + By[k] * sb_c if pseudo[k] <= first + TIE_TOL else -np.inf
+                    if val > best:
+                        best = val
+                        back = k
+                j = cand[r, sl]
+                d_back = pseudo[back]
+                if acc + d_end <= TWO_PI:
+                    h_sites[nh, 0] = i
+                    h_sites[nh, 1] = j
+                    h_angle[nh] = s_end
+                    h_kind[nh] = 1
+                    nh += 1
+                if acc + d_end + d_back <= TWO_PI:
+                    h_sites[nh, 0] = i
+                    h_sites[nh, 1] = cand[r, back]
+                    h_angle[nh] = s_end + d_back
+                    h_kind[nh] = -1
+                    nh += 1
+                acc += d_end + d_back
+                slot = back
+                angle = s_end + d_back
+                if acc > TWO_PI:
+                    done = True
+            if go_hs:
+                q = sec_q[r, k_sec]
+                q_slot = -1
+                for k in range(kw):
+                    if cand[r, k] == q:
+                        q_slot = k
+                        break
+                if q_slot < 0:  # (hull neighbours are candidates: not expected)
+                    failed[r] = True
+                    done = True
+                    q_slot = 0
+                last_sec = k_sec
+                j = cand[r, sl]
+                s_end = s + d_sec
+                d_back = sec_e[r, k_sec] - sec_s[r, k_sec]
+                if acc + d_sec <= TWO_PI:
+                    h_sites[nh, 0] = i
+                    h_sites[nh, 1] = j
+                    h_angle[nh] = s_end
+                    h_kind[nh] = 1
+                    nh += 1
+                if acc + d_sec + d_back <= TWO_PI:
+                    h_sites[nh, 0] = i
+                    h_sites[nh, 1] = q
+                    h_angle[nh] = s_end + d_back
+                    h_kind[nh] = -1
+                    nh += 1
+                acc += d_sec + d_back
+                slot = q_slot
+                angle = s_end + d_back
+                if acc > TWO_PI:
+                    done = True
+        if not done:
+            failed[r] = True
+    return v_sites[:nv], v_x[:nv], v_t[:nv], v_tie[:nv], h_sites[:nh], h_angle[:nh], h_kind[:nh], failed
