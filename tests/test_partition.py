@@ -1129,13 +1129,15 @@ def test_group_sort_is_a_stable_lexsort(kind):
     assert np.array_equal(group_sort(np.repeat(g[:30], 100), key), np.lexsort((key, np.repeat(g[:30], 100))))
 
 
-def test_stable_argsort_packed_and_not():
-    from gdmesh.partition.assemble import stable_argsort
+def test_site_index_is_a_stable_argsort():
+    from gdmesh.partition.assemble import site_index
 
     rng = np.random.default_rng(11)
-    for keys in (rng.integers(0, 50, 5000), rng.integers(0, 1 << 50, 5000), np.zeros(7, np.int64),
-                 rng.integers(-5, 5, 100), np.array([3])):
-        assert np.array_equal(stable_argsort(keys), np.argsort(keys, kind="stable"))
+    for v, keys in ((50, rng.integers(0, 50, 5000)), (7, np.zeros(7, np.int64)), (10, rng.integers(3, 5, 100)),
+                    (4, np.array([3])), (3, np.zeros(0, np.int64))):
+        indptr, at = site_index(keys, v)
+        assert np.array_equal(at, np.argsort(keys, kind="stable"))
+        assert np.array_equal(indptr, np.r_[0, np.cumsum(np.bincount(keys, minlength=v))])
 
 
 def test_rotation_codes_match_canonical_triples():

@@ -5,6 +5,7 @@ polygons fanned), then channels from the incident triangles around each site.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
@@ -58,11 +59,20 @@ def rotation_codes(triples, v):
     """The code of each ordered triple's canonical rotation (the smallest of its
     three rotations' codes, as the smallest site leads), and the position of the
     triple's first site in that rotation."""
-    a, b, c = triples[:, 0].astype(np.int64), triples[:, 1].astype(np.int64), triples[:, 2].astype(np.int64)
     triple_codes(triples[:0], v)  # the overflow check
-    ca, cb, cc = (a * v + b) * v + c, (b * v + c) * v + a, (c * v + a) * v + b
-    code = np.minimum(np.minimum(ca, cb), cc)
-    corner = np.where(code == ca, 0, np.where(code == cb, 2, 1))
+    return _rotation_codes(np.asarray(triples, np.int64), v)
+
+
+@njit(cache=True, nogil=True)
+def _rotation_codes(t, v):
+    code = np.empty(len(t), np.int64)
+    corner = np.empty(len(t), np.int64)
+    for r in range(len(t)):
+        a, b, c = t[r, 0], t[r, 1], t[r, 2]
+        ca, cb, cc = (a * v + b) * v + c, (b * v + c) * v + a, (c * v + a) * v + b
+        m = min(min(ca, cb), cc)
+        code[r] = m
+        corner[r] = 0 if m == ca else (2 if m == cb else 1)
     return code, corner
 
 
@@ -103,15 +113,26 @@ def group_sort(group, key):
     return order
 
 
-def stable_argsort(keys):
-    """np.argsort(keys, kind="stable") for integers (group_sort with no key)."""
-    return group_sort(keys, np.zeros(len(keys)))
-
-
 def site_index(sites_flat, v):
-    """CSR of the positions of each site 0..v-1 in ``sites_flat``: (indptr, positions)."""
-    return np.concatenate([[0], np.cumsum(np.bincount(sites_flat, minlength=v))]).astype(np.int64), \
-        stable_argsort(sites_flat)
+    """CSR of the positions of each site 0..v-1 in ``sites_flat``: (indptr, positions),
+    positions in increasing order (a stable counting sort)."""
+    return _counting_index(np.asarray(sites_flat, np.int64), v)
+
+
+@njit(cache=True, nogil=True)
+def _counting_index(sites_flat, v):
+    indptr = np.zeros(v + 1, np.int64)
+    for x in sites_flat:
+        indptr[x + 1] += 1
+    for k in range(v):
+        indptr[k + 1] += indptr[k]
+    fill = indptr[:-1].copy()
+    at = np.empty(len(sites_flat), np.int64)
+    for pos in range(len(sites_flat)):
+        x = sites_flat[pos]
+        at[fill[x]] = pos
+        fill[x] += 1
+    return indptr, at
 
 
 def _corner_after(f):

@@ -17,7 +17,6 @@ checks the result globally, and a fast result it refuses is redone exactly.
 from __future__ import annotations
 
 import logging
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -67,18 +66,18 @@ def _build(centres, radii, box, check, fast) -> Partition:
     events = vertex_events(sites, hull, fast)
     tri = assemble_triangles(sites, events, label)
     ch = assemble_channels(sites, tri, hull, events, label)
+    del events
     consistent = ch.pop("consistent")
     part = Partition(sites=sites, **tri, **ch, site_channels_indptr=None, site_channels=None)  # _relabel's
-    if not check:
-        return _relabel(part, label, Sites.build(centres, radii, box))
-    # the certificate reads the partition while it is relabelled (its KD queries and
-    # ufuncs release the GIL): 1.4x on the two at 10^6 discs
-    with ThreadPoolExecutor(1) as pool:
-        job = pool.submit(certify, part, hull, consistent)
-        out = _relabel(part, label, Sites.build(centres, radii, box))
-        certificate = job.result()
-    if not certificate["ok"]:
-        raise CertificateError("the partition failed its certificate: " + certificate["failures"][0])
+    del tri, ch
+    certificate = None
+    if check:
+        # before the relabelling, which frees the partition's arrays as it goes (peak memory:
+        # a fresh page costs this machine more than the sort that fills it)
+        certificate = certify(part, hull, consistent)
+        if not certificate["ok"]:
+            raise CertificateError("the partition failed its certificate: " + certificate["failures"][0])
+    out = _relabel(part, label, Sites.build(centres, radii, box))
     out.certificate = certificate
     return out
 
@@ -86,32 +85,37 @@ def _build(centres, radii, box, check, fast) -> Partition:
 def _relabel(part, label, sites) -> Partition:
     """The partition in input site numbers, in its documented order: triangles
     rotated to start at their smallest site and sorted by their sites, channels
-    sorted by their sites."""
+    sorted by their sites. Takes ``part``'s arrays: each is dropped from it once
+    its new one is made (at 10^6 discs the two partitions would be 1.3 GB)."""
+    take = lambda name: part.__dict__.pop(name)  # noqa: E731
     v = sites.n_sites
-    ts = label[part.triangle_sites]
+    ts = label[take("triangle_sites")]
     rot = (np.argmin(ts, axis=1)[:, None] + np.arange(3)) % 3
     ts = np.take_along_axis(ts, rot, axis=1)
-    pts = np.take_along_axis(part.triangle_points, rot[..., None], axis=1)
-    tch = np.take_along_axis(part.triangle_channels, rot, axis=1)
     triple_codes(ts[:0], v)  # the overflow check: the order is by (ts0, ts1, ts2)
     t_order = group_sort(ts[:, 0], ts[:, 1] * v + ts[:, 2])
     t_new = np.empty(len(t_order), np.int64)
     t_new[t_order] = np.arange(len(t_order))
-    cs = label[part.channel_sites]
+    ts = ts[t_order]
+    cs = label[take("channel_sites")]
     c_order = group_sort(cs[:, 0], cs[:, 1])
     c_new = np.empty(len(c_order), np.int64)
     c_new[c_order] = np.arange(len(c_order))
-    ct = part.channel_triangles[c_order]
-    ct = np.where(ct >= 0, np.r_[t_new, -1][ct], -1)  # (-1 stays -1; no triangles at all is fine)
     cs = cs[c_order]
-    tch = tch[t_order]
+    ct = take("channel_triangles")[c_order]
+    ct = np.where(ct >= 0, np.r_[t_new, -1][ct], -1)  # (-1 stays -1; no triangles at all is fine)
+    del t_new
+    tch = np.take_along_axis(take("triangle_channels"), rot, axis=1)[t_order]
     tch = np.where(tch >= 0, np.r_[c_new, -1][tch], -1)
+    del c_new
+    pts = np.take_along_axis(take("triangle_points"), rot[..., None], axis=1)[t_order]
+    del rot
     indptr, site_ch = site_channel_lists(cs, v)
     return Partition(
-        sites=sites, triangle_sites=ts[t_order], triangle_points=pts[t_order],
-        triangle_center=part.triangle_center[t_order], triangle_radius=part.triangle_radius[t_order],
-        triangle_split=part.triangle_split[t_order], channel_sites=cs, channel_triangles=ct,
-        channel_range=part.channel_range[c_order], channel_corners=part.channel_corners[c_order],
+        sites=sites, triangle_sites=ts, triangle_points=pts,
+        triangle_center=take("triangle_center")[t_order], triangle_radius=take("triangle_radius")[t_order],
+        triangle_split=take("triangle_split")[t_order], channel_sites=cs, channel_triangles=ct,
+        channel_range=take("channel_range")[c_order], channel_corners=take("channel_corners")[c_order],
         triangle_channels=tch, site_channels_indptr=indptr, site_channels=site_ch,
         split_sites_indptr=part.split_sites_indptr, split_sites=label[part.split_sites],
         certificate=part.certificate)
@@ -162,16 +166,12 @@ def _candidates(tree, sites, discs, k, extra):
 
 
 def _walk_compact(sites, discs, cand, sectors, far=None):
-    """Walk rows grouped by their number of candidates, each group trimmed to it
-    (``sectors``: the hull's, in hull mode; None in a box; ``far``: see walk)."""
+    """Walk rows with their candidates first, each with a step budget for its own number
+    of them (``sectors``: the hull's, in hull mode; None in a box; ``far``: see walk)."""
     cand = -np.sort(-cand, axis=1)  # valid entries (>= 0) first, -1 padding last
     width = (cand >= 0).sum(axis=1)
-    parts = []
-    for w in np.unique(width):
-        rows = np.flatnonzero(width == w)
-        parts.append(walk(sites, discs[rows], cand[rows, :max(w, 1)], sectors is not None,
-                          max_steps=2 * int(w) + 16, sectors=sectors, far=far))
-    return WalkResult.concat(parts)
+    cand = cand[:, :max(int(width.max(initial=0)), 1)]
+    return walk(sites, discs, cand, sectors is not None, max_steps=2 * width + 16, sectors=sectors, far=far)
 
 
 def _ball_groups(tree, sites, discs, reach, extra, budget=1 << 22):
@@ -411,7 +411,9 @@ class _Events:
                     break
                 mark[grow] = True
             keep = [(lambda at: at[k[at]])(self._rows_with(q, mark)) for q, k in enumerate(keep)]
+        whole = lambda k: k.dtype == bool and k.all()  # noqa: E731  (a part left whole is not copied)
         return WalkResult.concat([
+            p if whole(k) and whole(lh) and whole(lf) else
             WalkResult(p.vertex_sites[k], p.vertex_x[k], p.vertex_t[k], p.vertex_tie[k], p.hull_sites[lh],
                        p.hull_angle[lh], p.hull_kind[lh], p.failed_discs[lf])
             for p, k, lh, lf in zip(self.parts, keep, live_h, live_f)])

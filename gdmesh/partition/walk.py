@@ -82,6 +82,8 @@ class WalkResult:
 
     @classmethod
     def concat(cls, parts) -> "WalkResult":
+        if len(parts) == 1:
+            return parts[0]
         return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in cls.__dataclass_fields__))
 
 
@@ -147,9 +149,10 @@ def positive_arc(a, b):
     return phi, w
 
 
-def walk(sites, discs, candidates, hull_mode: bool, max_steps: int | None = None,
+def walk(sites, discs, candidates, hull_mode: bool, max_steps=None,
          sectors: HullSectors | None = None, far=None) -> WalkResult:
-    """Walk the cells of ``discs`` (M,) against their ``candidates`` (M, K) (-1 = none).
+    """Walk the cells of ``discs`` (M,) against their ``candidates`` (M, K) (-1 = none),
+    each for at most ``max_steps`` (one for all, or one per row; default 2 K + 8).
 
     In hull mode the cells are unbounded on their ``sectors`` (default: those of
     disc_hull(sites)); a sector's previous and next discs must be candidates.
@@ -164,8 +167,10 @@ def walk(sites, discs, candidates, hull_mode: bool, max_steps: int | None = None
     chunk = max(1, (1 << 16) // max(candidates.shape[1], 1))  # rows x candidates stays cache-sized
     starts = range(0, max(len(discs), 1), chunk)
     far = np.zeros(sites.n_discs, bool) if far is None else far
+    steps = np.broadcast_to(np.asarray(2 * candidates.shape[1] + 8 if max_steps is None else max_steps, np.int64),
+                            (len(discs),))
     job = lambda s: _walk_chunk(sites, discs[s:s + chunk], candidates[s:s + chunk], sectors if hull_mode else None,
-                                max_steps, far[discs[s:s + chunk]])
+                                steps[s:s + chunk], far[discs[s:s + chunk]])
     workers = min(os.cpu_count() or 1, len(starts))
     if workers > 1:
         with ThreadPoolExecutor(workers) as pool:
@@ -195,15 +200,15 @@ def _positive_arc(a, bx, by):
     return phi, math.acos(c)
 
 
-def _walk_chunk(sites, discs, cand, sectors, max_steps, far):
-    m, kw = cand.shape
+def _walk_chunk(sites, discs, cand, sectors, steps, far):
+    m = len(cand)
     if sectors is not None:
         sec = tuple(np.ascontiguousarray(x[discs]) for x in (sectors.start, sectors.end, sectors.prev, sectors.next))
     else:
         sec = (np.full((m, 1), np.inf),) * 2 + (np.full((m, 1), -1, np.int64),) * 2
     out = _walk_rows(sites.centres, sites.radii, sites.normals, np.asarray(sites.offsets, float), sites.n_discs,
                      np.asarray(discs, np.int64), np.ascontiguousarray(cand, np.int64), sectors is not None,
-                     *sec, np.asarray(far, np.bool_), max_steps or (2 * kw + 8))
+                     *sec, np.asarray(far, np.bool_), np.ascontiguousarray(steps))
     vs, vx, vt, vtie, hs, ha, hk, failed = out
     return WalkResult(vs, vx, vt, vtie, hs, ha, hk, discs[failed])
 
@@ -213,8 +218,8 @@ def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode
               far, steps):
     m, kw = cand.shape
     n_sec = sec_s.shape[1]
-    cap_v = m * steps
-    cap_h = 2 * m * steps if hull_mode else 0
+    cap_v = steps.sum()
+    cap_h = 2 * cap_v if hull_mode else 0
     v_sites = np.empty((cap_v, 3), np.int64)
     v_x = np.empty((cap_v, 2))
     v_t = np.empty(cap_v)
@@ -279,7 +284,7 @@ def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode
         has_sec = hull_mode and np.isfinite(sec_s[r, 0])
         far_ok = has_sec or far[r]
         last_sec = -1
-        for _step in range(steps):
+        for _step in range(steps[r]):
             if done:
                 break
             s = angle
