@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from numba import njit
 
 from gdmesh.inclusions.model import Box
 
@@ -86,22 +87,8 @@ class Sites:
         shape = np.broadcast_shapes(x.shape[:-1], site.shape)
         xf = np.broadcast_to(x, shape + (2,)).reshape(-1, 2)
         sf = np.broadcast_to(site, shape).reshape(-1)
-        n = self.n_discs
-        # every row as a disc first (side rows clipped to a disc, then overwritten: they are few)
-        di = np.minimum(sf, n - 1) if len(self.offsets) else sf
-        c = self.centres[di]
-        vx, vy = xf[:, 0] - c[:, 0], xf[:, 1] - c[:, 1]
-        norm = np.sqrt(vx * vx + vy * vy)
-        scale = self.radii[di] / np.where(norm > 0, norm, 1.0)
-        out = np.empty_like(xf)
-        out[:, 0] = c[:, 0] + scale * vx
-        out[:, 1] = c[:, 1] + scale * vy
-        if len(self.offsets):
-            w = np.flatnonzero(sf >= n)
-            nrm = self.normals[sf[w] - n]
-            xw = xf[w]
-            h = xw[:, 0] * nrm[:, 0] + xw[:, 1] * nrm[:, 1] - self.offsets[sf[w] - n]
-            out[w] = xw - h[:, None] * nrm
+        out = _project(np.ascontiguousarray(xf), np.ascontiguousarray(sf, np.int64), self.centres, self.radii,
+                       self.normals, self.offsets, self.n_discs)
         return out.reshape(shape + (2,))
 
     def parameter(self, p: np.ndarray, site: np.ndarray) -> np.ndarray:
@@ -134,3 +121,23 @@ def spatial_order(centres: np.ndarray) -> np.ndarray:
         return (x | (x << 1)) & 0x55555555
 
     return np.argsort(spread(q[:, 0]) | (spread(q[:, 1]) << np.uint64(1)), kind="stable")
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _project(x, site, centres, radii, normals, offsets, n):
+    out = np.empty_like(x)
+    for r in range(len(x)):
+        k = site[r]
+        if k < n:
+            cx, cy = centres[k, 0], centres[k, 1]
+            vx, vy = x[r, 0] - cx, x[r, 1] - cy
+            norm = np.sqrt(vx * vx + vy * vy)
+            scale = radii[k] / (norm if norm > 0 else 1.0)
+            out[r, 0] = cx + scale * vx
+            out[r, 1] = cy + scale * vy
+        else:
+            w = k - n
+            h = x[r, 0] * normals[w, 0] + x[r, 1] * normals[w, 1] - offsets[w]
+            out[r, 0] = x[r, 0] - h * normals[w, 0]
+            out[r, 1] = x[r, 1] - h * normals[w, 1]
+    return out

@@ -291,18 +291,87 @@ def _preferred(a, b, n, label):
     return (a_disc & ~b_disc) | ((a_disc == b_disc) & (label[a] < label[b]))
 
 
+@njit(cache=True, nogil=True)
+def _successors(ts, order, n):
+    """In the sorted (site, parameter) order of the (triangle, corner)s: each one's
+    successor around its site (cyclic), and whether the two are joined by a channel
+    (the site after the first is the site before the second; a box side's last
+    corner is not joined to its first)."""
+    m = len(order)
+    succ = np.empty(m, np.int64)
+    joined = np.empty(m, np.bool_)
+    start = 0
+    while start < m:
+        s = ts[order[start] // 3, order[start] % 3]
+        stop = start + 1
+        while stop < m and ts[order[stop] // 3, order[stop] % 3] == s:
+            stop += 1
+        for p in range(start, stop):
+            q = p + 1 if p + 1 < stop else start
+            succ[p] = q
+            f, g = order[p], order[q]
+            nxt = ts[f // 3, (f % 3 + 2) % 3]
+            prev_q = ts[g // 3, (g % 3 + 1) % 3]
+            joined[p] = nxt == prev_q and not (q == start and s >= n)
+        start = stop
+    return succ, joined
+
+
+@njit(cache=True, nogil=True)
+def _finite_channels(ts, order, succ, joined, param_s, touch, n, label):
+    """The joined pairs whose channel is kept from this site (see _preferred): sites,
+    end triangles, parameter range, corners and the triangle sides it ends at."""
+    m = len(order)
+    keep = np.zeros(m, np.bool_)
+    count = 0
+    for p in range(m):
+        if joined[p]:
+            f = order[p]
+            a, b = ts[f // 3, f % 3], ts[f // 3, (f % 3 + 2) % 3]
+            if (a < n and b >= n) or ((a < n) == (b < n) and label[a] < label[b]):
+                keep[p] = True
+                count += 1
+    sites_ = np.empty((count, 2), np.int64)
+    tri = np.empty((count, 2), np.int64)
+    rng = np.empty((count, 2))
+    corners = np.empty((count, 4, 2))
+    slots = np.empty(2 * count, np.int64)
+    c = 0
+    for p in range(m):
+        if not keep[p]:
+            continue
+        q = succ[p]
+        f0, f1 = order[p], order[q]  # a's corner at both ends
+        b0 = f0 + 2 if f0 % 3 == 0 else f0 - 1  # b's corner in t0 (the one before a)
+        b1 = f1 - 2 if f1 % 3 == 2 else f1 + 1  # b's corner in t1 (the one after a)
+        a = ts[f0 // 3, f0 % 3]
+        sites_[c, 0] = a
+        sites_[c, 1] = ts[b0 // 3, b0 % 3]
+        tri[c, 0] = f0 // 3
+        tri[c, 1] = f1 // 3
+        lo, hi = param_s[p], param_s[q]
+        rng[c, 0] = lo
+        rng[c, 1] = lo + (hi - lo) % TWO_PI if a < n else hi
+        for k, g in enumerate((f0, f1, b1, b0)):
+            corners[c, k, 0] = touch[g, 0]
+            corners[c, k, 1] = touch[g, 1]
+        slots[c] = b0  # triangle sides (3 t + k: corners k, k + 1) they end at
+        slots[count + c] = f1
+        c += 1
+    return sites_, tri, rng, corners, slots
+
+
 def assemble_channels(sites, tri, hull, events, label) -> dict:
     n = sites.n_discs
     ts, pts, cen = tri["triangle_sites"], tri["triangle_points"], tri["triangle_center"]
     T = len(ts)
     # every (triangle, corner), flat (3 t + corner): its site, the site before it and after it (counterclockwise)
     site = ts.reshape(-1)
-    prev = ts[:, [1, 2, 0]].reshape(-1)
-    nxt = ts[:, [2, 0, 1]].reshape(-1)
     touch = pts.reshape(-1, 2)
     param = sites.parameter(touch, site)
     order = group_sort(site, param)
-    same = np.flatnonzero((site[order][1:] == site[order][:-1]) & (param[order][1:] == param[order][:-1]))
+    site_s, param_s = site[order], param[order]
+    same = np.flatnonzero((site_s[1:] == site_s[:-1]) & (param_s[1:] == param_s[:-1]))
     if len(same):
         # ties at one point (a fanned polygon): by the previous site's touching point around the centre
         run = np.unique(np.concatenate([same, same + 1]))
@@ -311,43 +380,24 @@ def assemble_channels(sites, tri, hull, events, label) -> dict:
         u_self, u_prev = touch[sub] - c, touch[_corner_after(sub)] - c
         tie = np.mod(np.arctan2(u_prev[:, 1], u_prev[:, 0]) - np.arctan2(u_self[:, 1], u_self[:, 0]), TWO_PI)
         order[run] = sub[np.lexsort((tie, param[sub], site[sub]))]
-    site, prev, nxt, param = site[order], prev[order], nxt[order], param[order]
-    t_idx = order // 3
-    m = len(site)
-    start = np.flatnonzero(np.r_[True, site[1:] != site[:-1]]) if m else np.zeros(0, np.int64)
-    size = np.diff(np.r_[start, m]).astype(np.int64)
-    group_start = np.repeat(start, size)
-    group_end = np.repeat(start + size, size)
-    succ = np.arange(m) + 1
-    wrap = succ == group_end
-    succ[wrap] = group_start[wrap]
-    is_side = site >= n
-    joined = (nxt == prev[succ]) & ~(wrap & is_side)
+        site_s, param_s = site[order], param[order]
+    del param
+    succ, joined = _successors(ts, order, n)
     # an unbounded cell: where its edge leaves to infinity, the two triangles are not joined
     for i, ang in zip(events.hull_sites[events.hull_kind > 0, 0], events.hull_angle[events.hull_kind > 0]):
-        lo, hi = np.searchsorted(site, i), np.searchsorted(site, i, side="right")
+        lo, hi = np.searchsorted(site_s, i), np.searchsorted(site_s, i, side="right")
         if hi > lo:
-            k = lo + (np.searchsorted(param[lo:hi], np.angle(np.exp(1j * ang))) - 1) % (hi - lo)
+            k = lo + (np.searchsorted(param_s[lo:hi], np.angle(np.exp(1j * ang))) - 1) % (hi - lo)
             joined[k] = False
-    def extent(a, lo, hi):
-        return np.where(a < n, lo + np.mod(hi - lo, TWO_PI), hi)
-
     # finite channels, from their preferred site: a at corner p of t0 (b after it), at p' of t1 (b before it)
-    j = np.flatnonzero(joined & _preferred(site, nxt, n, label))
-    sj = succ[j]
-    f0, f1 = order[j], order[sj]  # flat (triangle, corner) of a at both ends
-    fin_t0, fin_t1 = f0 // 3, f1 // 3
-    fin_range = np.stack([param[j], extent(site[j], param[j], param[sj])], 1)
-    b0 = _corner_before(f0)  # b's corner in t0
-    b1 = _corner_after(f1)  # b's corner in t1
-    fin_corners = np.stack([touch[f0], touch[f1], touch[b1], touch[b0]], 1)
-    fin_slots = np.concatenate([b0, f1])  # triangle sides (3 t + k: corners k, k + 1) they end at
-    fin_sites = np.stack([site[j], nxt[j]], 1)
+    fin_sites, fin_tri, fin_range, fin_corners, fin_slots = _finite_channels(ts, order, succ, joined, param_s, touch,
+                                                                             n, label)
     # an open end: a hull end (discs) or a box corner (sides)
     o = np.flatnonzero(~joined)
-    a, e, p_ = site[o], nxt[o], prev[succ[o]]
-    alpha_o, beta_o = param[o], np.empty(len(o))
-    alpha_i, beta_i = np.empty(len(o)), param[succ[o]]
+    f, fs = order[o], order[succ[o]]
+    a, e, p_ = site[f], site[_corner_before(f)], site[_corner_after(fs)]
+    alpha_o, beta_o = param_s[o], np.empty(len(o))
+    alpha_i, beta_i = np.empty(len(o)), param_s[succ[o]]
     disc = a < n
     if disc.any():
         phi, w = positive_arc(*sinusoids(sites, a[disc], e[disc]))
@@ -361,8 +411,8 @@ def assemble_channels(sites, tri, hull, events, label) -> dict:
         tau = np.stack([-nrm[:, 1], nrm[:, 0]], 1)
         beta_o[~disc] = np.einsum("ij,ij->i", seg[:, 0], tau)  # the corner where the side starts
         alpha_i[~disc] = np.einsum("ij,ij->i", seg[:, 1], tau)
-    rows = [(a, e, t_idx[o], np.full(len(o), -1), alpha_o, beta_o),
-            (a, p_, np.full(len(o), -1), t_idx[succ[o]], alpha_i, beta_i)]  # (a, b, t0, t1, alpha, beta)
+    rows = [(a, e, f // 3, np.full(len(o), -1), alpha_o, beta_o),
+            (a, p_, np.full(len(o), -1), fs // 3, alpha_i, beta_i)]  # (a, b, t0, t1, alpha, beta)
     ca, cb, c0, c1, al, be = (np.concatenate(x) for x in zip(*rows))
     mine = _preferred(ca, cb, n, label)
     agree = _twins_agree(order, succ, joined)
@@ -387,9 +437,9 @@ def assemble_channels(sites, tri, hull, events, label) -> dict:
             ca, cb = np.concatenate([ca, fa]), np.concatenate([cb, fb])
             c0, c1 = np.concatenate([c0, -np.ones(len(fa), int)]), np.concatenate([c1, -np.ones(len(fa), int)])
             al, be = np.concatenate([al, phi - w]), np.concatenate([be, phi + w])
-    F = len(j)
+    F = len(fin_sites)
     channel_sites = np.concatenate([fin_sites, np.stack([ca, cb], 1)]).astype(np.int64)
-    channel_triangles = np.concatenate([np.stack([fin_t0, fin_t1], 1), np.stack([c0, c1], 1)]).astype(np.int64)
+    channel_triangles = np.concatenate([fin_tri, np.stack([c0, c1], 1)]).astype(np.int64)
     channel_range = np.concatenate([fin_range, np.stack([al, be], 1)])
     corners = np.concatenate([fin_corners, _channel_corners(sites, ts, pts, ca, cb, c0, c1, al, be)])
     # which side of each end triangle a channel is
@@ -429,27 +479,29 @@ def _channel_corners(sites, ts, pts, ca, cb, c0, c1, al, be):
     return corners
 
 
+@njit(cache=True, nogil=True)
 def _twins_agree(order, succ, joined) -> bool:
     """Both sites of every channel see it: the pair (T_a -> T_b) around site s
     with edge site e must be the pair (T_b -> T_a) around e, and an open end
     around s an open end around e (checked by position, no sorting).
     ``order``: the flat (triangle, corner) index 3 t + k at each sorted position."""
     m = len(order)
-    if not m:
-        return True
     at = np.empty(m, np.int64)
-    at[order] = np.arange(m)  # sorted position of each (triangle, corner)
     pred = np.empty(m, np.int64)
-    pred[succ] = np.arange(m)
-    fb = order[succ]
-    # e is the corner k + 2 of s in T_a and k + 1 of s in T_b
-    e_in_b = at[_corner_after(fb)]
-    e_in_a = at[_corner_before(order)]
-    j = joined
-    ok_joined = (succ[e_in_b[j]] == e_in_a[j]).all() and joined[e_in_b[j]].all()
-    o = ~joined
-    ok_open = (~joined[pred[e_in_a[o]]]).all() and (~joined[e_in_b[o]]).all()
-    return bool(ok_joined and ok_open)
+    for p in range(m):
+        at[order[p]] = p  # sorted position of each (triangle, corner)
+        pred[succ[p]] = p
+    for p in range(m):
+        # e is the corner k + 2 of s in T_a and k + 1 of s in T_b
+        fa, fb = order[p], order[succ[p]]
+        e_in_a = at[fa + 2 if fa % 3 == 0 else fa - 1]
+        e_in_b = at[fb - 2 if fb % 3 == 2 else fb + 1]
+        if joined[p]:
+            if succ[e_in_b] != e_in_a or not joined[e_in_b]:
+                return False
+        elif joined[pred[e_in_a]] or joined[e_in_b]:
+            return False
+    return True
 
 
 def _multiset_minus(a, b):

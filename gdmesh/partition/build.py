@@ -275,7 +275,7 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
         for d, vs in violators.items():
             required.setdefault(d, set()).update(vs)
         if not again.any():
-            return events.focused(None, sites.n_sites)
+            return events.focused(None, sites.n_sites, owned=True)
         if round_ == len(rounds) - 1:
             break
         todo = np.flatnonzero(again)
@@ -389,11 +389,17 @@ class _Events:
         self.by_site.append(None)
         self.live.append(tuple(np.ones(len(x), bool) for x in (new.vertex_t, new.hull_angle, new.failed_discs)))
 
-    def focused(self, focus, v, finders=None) -> WalkResult:
+    def focused(self, focus, v, finders=None, owned=False) -> WalkResult:
         """The live events; with ``focus`` (discs) only the vertices with one of them (and all hull
         events), the focus grown along co-circular vertices (a polygon is judged whole); with
-        ``finders`` (a bool per disc) only the events those discs found."""
+        ``finders`` (a bool per disc) only the events those discs found; with ``owned`` only the
+        vertex rows triangles are assembled from (found by the vertex's smallest site, or at a
+        co-circular tie: assemble_triangles), a third of them."""
         keep = [lv for lv, _, _ in self.live]
+        if owned:
+            keep = [k & (p.vertex_tie | ((p.vertex_sites[:, 0] < p.vertex_sites[:, 1]) &
+                                         (p.vertex_sites[:, 0] < p.vertex_sites[:, 2])))
+                    for k, p in zip(keep, self.parts)]
         live_h = [lh for _, lh, _ in self.live]
         live_f = [lf for _, _, lf in self.live]
         if finders is not None:
@@ -452,6 +458,7 @@ def _pad(lists, width=None):
 
 
 def vertex_events(sites, hull, fast=False) -> WalkResult:
+    """The settled walks' hull events and the vertex rows triangles are assembled from."""
     if sites.n_discs == 1 and hull is not None:
         return WalkResult.empty()
     return _walk_rounds(sites, hull, fast=fast)

@@ -14,15 +14,11 @@ from __future__ import annotations
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
+from numba import njit
 from scipy.spatial import cKDTree
 
 EMPTY_RTOL = 1e-8  # of the input size: round-off plus the co-circular merge tolerance
 AREA_RTOL = 1e-9
-
-
-def _arc(c, r, a, b):
-    """Integral of (x dy - y dx) along the circle (c, r) from angle a to b (b >= a)."""
-    return r * r * (b - a) + r * c[..., 0] * (np.sin(b) - np.sin(a)) - r * c[..., 1] * (np.cos(b) - np.cos(a))
 
 
 def _cross(p, q):
@@ -33,36 +29,46 @@ def channel_areas(part) -> np.ndarray:
     """Exact area of every channel, from its boundary: the arc on a, the end
     segments, and the side on b (an arc of b, or straight)."""
     s = part.sites
-    n = s.n_discs
-    a, b = part.channel_sites[:, 0], part.channel_sites[:, 1]
-    al, be = part.channel_range[:, 0], part.channel_range[:, 1]
     # the boundary integral is translation invariant: take it about a point near
     # the data, or coordinates far from the origin (1e5) cancel away the area
-    o = origin(s)
-    A0, A1, B1, B0 = (part.channel_corners[:, k] - o for k in range(4))
-    centres = s.centres - o
-    area = np.zeros(len(a))
-    disc_a = a < n
-    if disc_a.any():
-        i = np.flatnonzero(disc_a)
-        ca, ra = centres[a[i]], s.radii[a[i]]
-        total = _arc(ca, ra, al[i], be[i]) + _cross(A1[i], B1[i]) + _cross(B0[i], A0[i])
-        bi = b[i]
-        on_disc = bi < n
-        side_b = _cross(B1[i], B0[i])
-        if on_disc.any():
-            k = np.flatnonzero(on_disc)
-            cb, rb = centres[bi[k]], s.radii[bi[k]]
-            p1, p0 = B1[i[k]] - cb, B0[i[k]] - cb
-            psi1 = np.arctan2(p1[:, 1], p1[:, 0])
-            psi0 = psi1 + np.mod(np.arctan2(p0[:, 1], p0[:, 0]) - psi1, 2 * np.pi)
+    return _channel_areas(part.channel_sites, part.channel_range, part.channel_corners, s.centres, s.radii,
+                          s.n_discs, origin(s))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _arc(cx, cy, r, a, b):
+    """Integral of (x dy - y dx) along the circle (c, r) from angle a to b (b >= a)."""
+    return r * r * (b - a) + r * cx * (np.sin(b) - np.sin(a)) - r * cy * (np.cos(b) - np.cos(a))
+
+
+@njit(cache=True, nogil=True)
+def _channel_areas(sites, rng, corners, centres, radii, n, o):
+    area = np.empty(len(sites))
+    p = np.empty((4, 2))
+    for c in range(len(sites)):
+        for k in range(4):
+            p[k, 0] = corners[c, k, 0] - o[0]
+            p[k, 1] = corners[c, k, 1] - o[1]
+        a, b = sites[c, 0], sites[c, 1]
+        if a >= n:  # two box sides: the corner polygon
+            tot = 0.0
+            for k in range(4):
+                q = (k + 1) % 4
+                tot += p[k, 0] * p[q, 1] - p[k, 1] * p[q, 0]
+            area[c] = 0.5 * abs(tot)
+            continue
+        # corners A0, A1, B1, B0
+        total = (_arc(centres[a, 0] - o[0], centres[a, 1] - o[1], radii[a], rng[c, 0], rng[c, 1])
+                 + (p[1, 0] * p[2, 1] - p[1, 1] * p[2, 0]) + (p[3, 0] * p[0, 1] - p[3, 1] * p[0, 0]))
+        if b < n:
+            cx, cy = centres[b, 0] - o[0], centres[b, 1] - o[1]
+            psi1 = np.arctan2(p[2, 1] - cy, p[2, 0] - cx)
             # a zero-length channel has psi0 == psi1; a real one never wraps b fully
-            side_b[k] = _arc(cb, rb, psi1, psi0)
-        area[i] = -0.5 * (total + side_b)
-    w = np.flatnonzero(~disc_a)
-    if len(w):
-        poly = part.channel_corners[w] - o
-        area[w] = 0.5 * np.abs(_cross(poly, np.roll(poly, -1, axis=1)).sum(axis=1))
+            psi0 = psi1 + (np.arctan2(p[3, 1] - cy, p[3, 0] - cx) - psi1) % (2 * np.pi)
+            side_b = _arc(cx, cy, radii[b], psi1, psi0)
+        else:
+            side_b = p[2, 0] * p[3, 1] - p[2, 1] * p[3, 0]
+        area[c] = -0.5 * (total + side_b)
     return area
 
 
