@@ -318,9 +318,11 @@ def _successors(ts, order, n):
 
 
 @njit(cache=True, nogil=True)
-def _finite_channels(ts, order, succ, joined, param_s, touch, n, label):
+def _finite_channels(ts, order, succ, joined, param_s, touch, n, label, extra):
     """The joined pairs whose channel is kept from this site (see _preferred): sites,
-    end triangles, parameter range, corners and the triangle sides it ends at."""
+    end triangles, parameter range and corners, in arrays with ``extra`` rows left
+    at the end (the open channels'); the channel at each triangle side (3 t + k:
+    corners k, k + 1), and whether a side was claimed twice."""
     m = len(order)
     keep = np.zeros(m, np.bool_)
     count = 0
@@ -331,11 +333,13 @@ def _finite_channels(ts, order, succ, joined, param_s, touch, n, label):
             if (a < n and b >= n) or ((a < n) == (b < n) and label[a] < label[b]):
                 keep[p] = True
                 count += 1
-    sites_ = np.empty((count, 2), np.int64)
-    tri = np.empty((count, 2), np.int64)
-    rng = np.empty((count, 2))
-    corners = np.empty((count, 4, 2))
-    slots = np.empty(2 * count, np.int64)
+    rows = count + extra
+    sites_ = np.empty((rows, 2), np.int64)
+    tri = np.empty((rows, 2), np.int64)
+    rng = np.empty((rows, 2))
+    corners = np.empty((rows, 4, 2))
+    tri_ch = np.full(3 * len(ts), -1, np.int64)
+    twice = False
     c = 0
     for p in range(m):
         if not keep[p]:
@@ -355,10 +359,11 @@ def _finite_channels(ts, order, succ, joined, param_s, touch, n, label):
         for k, g in enumerate((f0, f1, b1, b0)):
             corners[c, k, 0] = touch[g, 0]
             corners[c, k, 1] = touch[g, 1]
-        slots[c] = b0  # triangle sides (3 t + k: corners k, k + 1) they end at
-        slots[count + c] = f1
+        for side in (b0, f1):  # the triangle sides it ends at
+            twice |= tri_ch[side] >= 0
+            tri_ch[side] = c
         c += 1
-    return sites_, tri, rng, corners, slots
+    return sites_, tri, rng, corners, tri_ch, twice
 
 
 def assemble_channels(sites, tri, hull, events, label) -> dict:
@@ -389,9 +394,6 @@ def assemble_channels(sites, tri, hull, events, label) -> dict:
         if hi > lo:
             k = lo + (np.searchsorted(param_s[lo:hi], np.angle(np.exp(1j * ang))) - 1) % (hi - lo)
             joined[k] = False
-    # finite channels, from their preferred site: a at corner p of t0 (b after it), at p' of t1 (b before it)
-    fin_sites, fin_tri, fin_range, fin_corners, fin_slots = _finite_channels(ts, order, succ, joined, param_s, touch,
-                                                                             n, label)
     # an open end: a hull end (discs) or a box corner (sides)
     o = np.flatnonzero(~joined)
     f, fs = order[o], order[succ[o]]
@@ -437,13 +439,17 @@ def assemble_channels(sites, tri, hull, events, label) -> dict:
             ca, cb = np.concatenate([ca, fa]), np.concatenate([cb, fb])
             c0, c1 = np.concatenate([c0, -np.ones(len(fa), int)]), np.concatenate([c1, -np.ones(len(fa), int)])
             al, be = np.concatenate([al, phi - w]), np.concatenate([be, phi + w])
-    F = len(fin_sites)
-    channel_sites = np.concatenate([fin_sites, np.stack([ca, cb], 1)]).astype(np.int64)
-    channel_triangles = np.concatenate([fin_tri, np.stack([c0, c1], 1)]).astype(np.int64)
-    channel_range = np.concatenate([fin_range, np.stack([al, be], 1)])
-    corners = np.concatenate([fin_corners, _channel_corners(sites, ts, pts, ca, cb, c0, c1, al, be)])
-    # which side of each end triangle a channel is
-    slots = [fin_slots]
+    # finite channels, from their preferred site: a at corner p of t0 (b after it), at p' of t1 (b before it);
+    # then the open ones in the rows left at the end
+    channel_sites, channel_triangles, channel_range, corners, tri_ch, twice = _finite_channels(
+        ts, order, succ, joined, param_s, touch, n, label, len(ca))
+    F = len(channel_sites) - len(ca)
+    channel_sites[F:] = np.stack([ca, cb], 1)
+    channel_triangles[F:] = np.stack([c0, c1], 1)
+    channel_range[F:] = np.stack([al, be], 1)
+    corners[F:] = _channel_corners(sites, ts, pts, ca, cb, c0, c1, al, be)
+    # which side of each end triangle an open channel is
+    slots, owner = [], []
     for end in (c0, c1):
         has = np.flatnonzero(end >= 0)
         t = end[has]
@@ -451,12 +457,11 @@ def assemble_channels(sites, tri, hull, events, label) -> dict:
         side_ok = ((s3 == ca[has, None]) & (np.roll(s3, -1, axis=1) == cb[has, None])) | \
                   ((s3 == cb[has, None]) & (np.roll(s3, -1, axis=1) == ca[has, None]))
         slots.append(3 * t + np.argmax(side_ok, axis=1))
-    owner = np.concatenate([np.arange(F), np.arange(F), F + np.flatnonzero(c0 >= 0), F + np.flatnonzero(c1 >= 0)])
-    slots = np.concatenate(slots)
-    tri_ch = np.full(3 * T, -1, np.int64)
+        owner.append(F + has)
+    slots, owner = np.concatenate(slots), np.concatenate(owner)
+    twice = twice or bool(np.any(tri_ch[slots] >= 0)) or len(np.unique(slots)) < len(slots)
     tri_ch[slots] = owner
-    claimed_twice = bool(len(slots)) and int(np.bincount(slots, minlength=3 * T).max()) > 1
-    consistent = bool(agree and not claimed_twice)
+    consistent = bool(agree and not twice)
     return dict(channel_sites=channel_sites, channel_triangles=channel_triangles,
                 channel_range=channel_range, channel_corners=corners, triangle_channels=tri_ch.reshape(T, 3),
                 consistent=consistent)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import logging
 
 import numpy as np
+from numba import njit
 from scipy.spatial import cKDTree
 
 from gdmesh.errors import CertificateError, InputError
@@ -85,40 +86,68 @@ def _build(centres, radii, box, check, fast) -> Partition:
 def _relabel(part, label, sites) -> Partition:
     """The partition in input site numbers, in its documented order: triangles
     rotated to start at their smallest site and sorted by their sites, channels
-    sorted by their sites. Takes ``part``'s arrays: each is dropped from it once
-    its new one is made (at 10^6 discs the two partitions would be 1.3 GB)."""
-    take = lambda name: part.__dict__.pop(name)  # noqa: E731
+    sorted by their sites. Takes ``part``'s arrays: each group is dropped from it
+    once its new one is made (at 10^6 discs the two partitions would be 1.3 GB)."""
+    take = lambda *names: [part.__dict__.pop(x) for x in names]  # noqa: E731
     v = sites.n_sites
-    ts = label[take("triangle_sites")]
-    rot = (np.argmin(ts, axis=1)[:, None] + np.arange(3)) % 3
-    ts = np.take_along_axis(ts, rot, axis=1)
+    ts = label[part.triangle_sites]
+    rot = np.argmin(ts, axis=1)
+    ts = ts[np.arange(len(ts))[:, None], (rot[:, None] + np.arange(3)) % 3]
     triple_codes(ts[:0], v)  # the overflow check: the order is by (ts0, ts1, ts2)
     t_order = group_sort(ts[:, 0], ts[:, 1] * v + ts[:, 2])
-    t_new = np.empty(len(t_order), np.int64)
-    t_new[t_order] = np.arange(len(t_order))
-    ts = ts[t_order]
-    cs = label[take("channel_sites")]
+    cs = label[part.channel_sites]
     c_order = group_sort(cs[:, 0], cs[:, 1])
-    c_new = np.empty(len(c_order), np.int64)
+    t_new, c_new = (np.empty(len(o), np.int64) for o in (t_order, c_order))
+    t_new[t_order] = np.arange(len(t_order))
     c_new[c_order] = np.arange(len(c_order))
-    cs = cs[c_order]
-    ct = take("channel_triangles")[c_order]
-    ct = np.where(ct >= 0, np.r_[t_new, -1][ct], -1)  # (-1 stays -1; no triangles at all is fine)
-    del t_new
-    tch = np.take_along_axis(take("triangle_channels"), rot, axis=1)[t_order]
-    tch = np.where(tch >= 0, np.r_[c_new, -1][tch], -1)
-    del c_new
-    pts = np.take_along_axis(take("triangle_points"), rot[..., None], axis=1)[t_order]
-    del rot
-    indptr, site_ch = site_channel_lists(cs, v)
+    channels = _permute_channels(c_order, cs, t_new, *take("channel_triangles", "channel_range", "channel_corners"))
+    del cs, part.channel_sites
+    triangles = _permute_triangles(t_order, rot, ts, c_new, *take("triangle_points", "triangle_center",
+                                                                   "triangle_radius", "triangle_split",
+                                                                   "triangle_channels"))
+    del ts, part.triangle_sites
+    indptr, site_ch = site_channel_lists(channels[0], v)
     return Partition(
-        sites=sites, triangle_sites=ts, triangle_points=pts,
-        triangle_center=take("triangle_center")[t_order], triangle_radius=take("triangle_radius")[t_order],
-        triangle_split=take("triangle_split")[t_order], channel_sites=cs, channel_triangles=ct,
-        channel_range=take("channel_range")[c_order], channel_corners=take("channel_corners")[c_order],
-        triangle_channels=tch, site_channels_indptr=indptr, site_channels=site_ch,
+        sites=sites, **dict(zip(("triangle_sites", "triangle_points", "triangle_center", "triangle_radius",
+                                 "triangle_split", "triangle_channels"), triangles)),
+        **dict(zip(("channel_sites", "channel_triangles", "channel_range", "channel_corners"), channels)),
+        site_channels_indptr=indptr, site_channels=site_ch,
         split_sites_indptr=part.split_sites_indptr, split_sites=label[part.split_sites],
         certificate=part.certificate)
+
+
+@njit(cache=True, nogil=True)
+def _permute_channels(order, cs, t_new, ct, rng, corners):
+    """Channels in their new order; their triangles renumbered (-1 stays -1)."""
+    out = (np.empty_like(cs), np.empty_like(ct), np.empty_like(rng), np.empty_like(corners))
+    for p in range(len(order)):
+        o = order[p]
+        for k in range(2):
+            out[0][p, k] = cs[o, k]
+            out[1][p, k] = t_new[ct[o, k]] if ct[o, k] >= 0 else -1
+            out[2][p, k] = rng[o, k]
+        out[3][p] = corners[o]
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _permute_triangles(order, rot, ts, c_new, pts, centre, radius, split, tch):
+    """Triangles in their new order, each rotated by ``rot`` (``ts``: already rotated);
+    their channels renumbered (-1 stays -1)."""
+    t = len(order)
+    out = (np.empty_like(ts), np.empty_like(pts), np.empty_like(centre), np.empty_like(radius), np.empty_like(split),
+           np.empty_like(tch))
+    for p in range(t):
+        o = order[p]
+        for k in range(3):
+            q = (rot[o] + k) % 3
+            out[0][p, k] = ts[o, k]
+            out[1][p, k] = pts[o, q]
+            out[5][p, k] = c_new[tch[o, q]] if tch[o, q] >= 0 else -1
+        out[2][p] = centre[o]
+        out[3][p] = radius[o]
+        out[4][p] = split[o]
+    return out
 
 
 # ---------------------------------------------------------------- vertices
