@@ -1164,3 +1164,41 @@ def test_sorted_code_corner_pairs_both_ways(v):
     c, k = _sorted_pairs(codes, corner, v)
     o = np.lexsort((corner, codes))
     assert np.array_equal(c, codes[o]) and np.array_equal(k, corner[o])
+
+
+@pytest.mark.parametrize("layout", ["uniform", "clustered", "collinear", "one disc"])
+def test_empty_circle_check_grid_and_kd_paths_against_brute_force(layout):
+    """The certificate's emptiness check (a bucket grid, a KD-tree for circles whose search
+    square holds many discs) gives the brute-force worst violation, on empty, violated and
+    huge circles, circles outside the data, and degenerate grids (collinear centres, one disc)."""
+    from gdmesh.geometry.sites import Sites
+    from gdmesh.partition.certificate import GRID_LIMIT, _grid, _grid_worst, _kd_worst
+
+    rng = np.random.default_rng(7)
+    n = {"uniform": 3000, "clustered": 3000, "collinear": 500, "one disc": 1}[layout]
+    c = rng.random((n, 2)) * 100
+    if layout == "clustered":
+        c[: n - 10] = 50 + rng.random((n - 10, 2))  # all but ten in one small square
+    if layout == "collinear":
+        c[:, 1] = 3.0
+    r = rng.uniform(0.01, 1.5, n) * 100 / np.sqrt(n)  # up to the grid's cell size: windows of several cells
+    s = Sites.build(c, r, None)
+    big, u = np.argmax(r), np.array([0.6, 0.8])
+    t_big = np.array([0.001, 0.003, 0.02])
+    groups = [  # each group's worst is checked alone: a max hides the small violations
+        (c[rng.integers(0, n, 400)] + rng.normal(0, 0.05, (400, 2)), rng.uniform(0, 0.05, 400)),  # small, near discs
+        (rng.random((50, 2)) * 300 - 100, rng.uniform(0, 50, 50)),  # anywhere, outside the data too
+        (np.array([[50.0, 50.0], [1e7, -1e7]]), np.array([1e3, 1e7])),  # huge
+        # circles that only the largest disc reaches into, by 1e-6, from as far as its radius allows
+        (c[big] + (t_big + r[big] - 1e-6)[:, None] * u, t_big),
+    ]
+    paths = set()
+    for v, t in groups:
+        brute = np.max(t - (np.linalg.norm(c[None] - v[:, None], axis=2) - r[None]).min(axis=1))
+        worst, rest = _grid_worst(s.centres, s.radii, v, t, r.max(), *_grid(s.centres), GRID_LIMIT)
+        paths |= {len(rest) > 0, len(rest) < len(t)}
+        if len(rest):
+            worst = max(worst, _kd_worst(s, v[rest], t[rest], r.max()))
+        assert worst == pytest.approx(brute, rel=1e-12, abs=1e-12)
+        assert np.isclose(_kd_worst(s, v, t, r.max()), brute, rtol=1e-12, atol=1e-12)
+    assert paths == {True, False}  # both paths are taken

@@ -30,7 +30,7 @@ from gdmesh.partition.assemble import (MAX_SITES, assemble_channels, assemble_tr
                                        triple_codes)
 from gdmesh.partition.certificate import certify
 from gdmesh.partition.model import Partition
-from gdmesh.partition.walk import TWO_PI, HullSectors, WalkResult, sinusoids, walk
+from gdmesh.partition.walk import TWO_PI, HullSectors, WalkResult, sinusoid, walk
 
 log = logging.getLogger("gdmesh")
 
@@ -208,7 +208,13 @@ def _ball_groups(tree, sites, discs, reach, extra, budget=1 << 22):
     (exact), as (rows, candidates) groups of similar width, so that a few cells
     with a huge reach do not pad everyone's candidate array."""
     radius = sites.radii[discs] + 2 * reach * (1 + 1e-9) + sites.radii.max() + 1e-9 * sites.scale
-    size = tree.query_ball_point(sites.centres[discs], radius, return_length=True)
+    # a ball around the whole data (a far hull vertex's cell) holds every disc: no query, no list
+    lo, hi = sites.centres.min(axis=0), sites.centres.max(axis=0)
+    gap = np.maximum(np.abs(sites.centres[discs] - lo), np.abs(hi - sites.centres[discs]))
+    every = np.hypot(gap[:, 0], gap[:, 1]) * (1 + 1e-12) < radius
+    size = np.full(len(discs), sites.n_discs)
+    if not every.all():
+        size[~every] = tree.query_ball_point(sites.centres[discs[~every]], radius[~every], return_length=True)
     order = np.argsort(size, kind="stable")
     groups, start = [], 0
     while start < len(order):
@@ -216,8 +222,10 @@ def _ball_groups(tree, sites, discs, reach, extra, budget=1 << 22):
         while stop < len(order) and (stop - start + 1) * size[order[stop]] <= budget:
             stop += 1
         rows = order[start:stop]
-        near = tree.query_ball_point(sites.centres[discs[rows]], radius[rows])  # one group at a time: memory
-        lists = [nb[nb != d] for nb, d in ((np.asarray(nb, np.int64), d) for nb, d in zip(near, discs[rows]))]
+        ask = rows[~every[rows]]
+        near = iter(tree.query_ball_point(sites.centres[discs[ask]], radius[ask]))  # one group at a time: memory
+        lists = [np.asarray(np.arange(sites.n_discs) if every[r] else next(near), np.int64) for r in rows]
+        lists = [nb[nb != d] for nb, d in zip(lists, discs[rows])]
         groups.append((rows, np.concatenate([_pad(lists), extra[discs[rows]]], axis=1)))
         start = stop
     return groups
@@ -354,35 +362,62 @@ def _envelope_conflicts(sites, events, todo, groups, extra):
                 kept.append(c)
                 continue
             s0, site = ang[lo[r]:hi[r]], after[lo[r]:hi[r]]
-            s1 = np.r_[s0[1:], s0[0] + TWO_PI]
-            am, bm = sinusoids(sites, d, c)
-            with np.errstate(divide="ignore", invalid="ignore"):  # the unbounded ones (-1), masked next
-                aj, bj = sinusoids(sites, d, np.where(site >= 0, site, c[0] if len(c) else 0))
-            aj, bj = np.where(site >= 0, aj, 0.0), np.where(site[:, None] >= 0, bj, 0.0)
-            size_m = np.abs(am) + np.hypot(bm[:, 0], bm[:, 1])  # the scale of 1/rho, for the margin
-            top_m = am + np.hypot(bm[:, 0], bm[:, 1])  # each sinusoid's highest value
-            hit = np.zeros(len(c), bool)
-            for e in range(len(site)):
-                # halves of at most pi: there a sinusoid's extremes are at the ends or at its crest
-                cuts = np.linspace(s0[e], s1[e], 2 if s1[e] - s0[e] <= np.pi else 3)
-                size_j = abs(aj[e]) + np.hypot(*bj[e])
-                for lo_, hi_ in zip(cuts[:-1], cuts[1:]):
-                    u1, u2 = np.array([np.cos(lo_), np.sin(lo_)]), np.array([np.cos(hi_), np.sin(hi_)])
-                    # the envelope's lowest value on the piece: no candidate below it can rise above it
-                    trough = -bj[e]
-                    low = min(aj[e] + bj[e] @ u1, aj[e] + bj[e] @ u2)
-                    if u1[0] * trough[1] - u1[1] * trough[0] >= 0 and trough[0] * u2[1] - trough[1] * u2[0] >= 0:
-                        low = aj[e] - np.hypot(*bj[e])
-                    k = np.flatnonzero(top_m - low >= -1e-9 * (size_m + size_j))
-                    dbx, dby = bm[k, 0] - bj[e, 0], bm[k, 1] - bj[e, 1]
-                    da = am[k] - aj[e]
-                    high = np.maximum(da + dbx * u1[0] + dby * u1[1], da + dbx * u2[0] + dby * u2[1])
-                    crest = (u1[0] * dby - u1[1] * dbx >= 0) & (dbx * u2[1] - dby * u2[0] >= 0)
-                    high = np.where(crest, da + np.hypot(dbx, dby), high)
-                    hit[k[high >= -1e-9 * (size_m[k] + size_j)]] = True
+            hit = _rises_above(sites.centres, sites.radii, sites.normals, sites.offsets, n, d, c, s0,
+                               np.r_[s0[1:], s0[0] + TWO_PI], site)
             kept.append(np.union1d(np.union1d(c[hit], site[site >= 0]), extra[d][extra[d] >= 0]))
         out.append((rows, _pad(kept)))
     return out
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _rises_above(centres, radii, normals, offsets, n, d, cand, s0, s1, after):
+    """Which candidates' sinusoids (seen from disc d) rise above the envelope whose
+    piece e runs from s0[e] to s1[e] on the sinusoid of site after[e] (-1: unbounded,
+    1/rho = 0), to a relative 1e-9. Pieces of more than pi are halved: on at most pi
+    a sinusoid's extremes are at the ends or at its crest."""
+    m = len(cand)
+    am, bmx, bmy = np.empty(m), np.empty(m), np.empty(m)
+    size_m, top_m = np.empty(m), np.empty(m)
+    for k in range(m):
+        am[k], bmx[k], bmy[k] = sinusoid(centres, radii, normals, offsets, n, d, cand[k])
+        nb = np.hypot(bmx[k], bmy[k])
+        size_m[k] = abs(am[k]) + nb  # the scale of 1/rho, for the margin
+        top_m[k] = am[k] + nb  # the sinusoid's highest value
+    # the pieces: (ends, the envelope's sinusoid, its lowest value on the piece)
+    pieces = []
+    for e in range(len(s0)):
+        aj, bjx, bjy = 0.0, 0.0, 0.0
+        if after[e] >= 0:
+            aj, bjx, bjy = sinusoid(centres, radii, normals, offsets, n, d, after[e])
+        halves = 1 if s1[e] - s0[e] <= np.pi else 2
+        step = (s1[e] - s0[e]) / halves  # (as np.linspace)
+        for h in range(halves):
+            lo_ = s0[e] + h * step
+            hi_ = s1[e] if h == halves - 1 else s0[e] + (h + 1) * step
+            u1x, u1y, u2x, u2y = np.cos(lo_), np.sin(lo_), np.cos(hi_), np.sin(hi_)
+            # the envelope's lowest value on the piece: no candidate below it can rise above it
+            low = min(aj + bjx * u1x + bjy * u1y, aj + bjx * u2x + bjy * u2y)
+            if u1x * -bjy - u1y * -bjx >= 0 and -bjx * u2y - -bjy * u2x >= 0:
+                low = aj - np.hypot(bjx, bjy)
+            pieces.append((u1x, u1y, u2x, u2y, aj, bjx, bjy, abs(aj) + np.hypot(bjx, bjy), low))
+    floor = np.inf  # below it on every piece (with twice the margin): not a candidate at all
+    for piece in pieces:
+        floor = min(floor, piece[8] - 2e-9 * piece[7])
+    hit = np.zeros(m, np.bool_)
+    for k in range(m):
+        if top_m[k] + 2e-9 * size_m[k] < floor:
+            continue
+        for u1x, u1y, u2x, u2y, aj, bjx, bjy, size_j, low in pieces:
+            if top_m[k] - low < -1e-9 * (size_m[k] + size_j):
+                continue
+            dbx, dby, da = bmx[k] - bjx, bmy[k] - bjy, am[k] - aj
+            high = max(da + dbx * u1x + dby * u1y, da + dbx * u2x + dby * u2y)
+            if u1x * dby - u1y * dbx >= 0 and dbx * u2y - dby * u2x >= 0:  # the crest is on the piece
+                high = da + np.hypot(dbx, dby)
+            if high >= -1e-9 * (size_m[k] + size_j):
+                hit[k] = True
+                break
+    return hit
 
 
 class _Events:

@@ -88,8 +88,7 @@ def triangle_areas(part) -> np.ndarray:
 def worst_empty_violation(part) -> float:
     """max over triangles of (t - distance of the nearest site) / input size; <= 0 is empty."""
     s = part.sites
-    T = part.n_triangles
-    if T == 0:
+    if part.n_triangles == 0:
         return 0.0
     v, t = part.triangle_center, part.triangle_radius
     # a circle's centre and radius are floats: its distances are known to a few ulps
@@ -98,23 +97,99 @@ def worst_empty_violation(part) -> float:
     t = t - 8 * np.spacing(np.abs(v).max(axis=1) + np.abs(t))
     worst = -np.inf
     if s.n_discs:
-        tree = cKDTree(s.centres)
-        k = min(s.n_discs, 8)
         rmax = s.radii.max()
-        d, idx = tree.query(v, k=k, workers=-1)
-        d, idx = d.reshape(T, k), idx.reshape(T, k)
-        gap = (d - s.radii[idx]).min(axis=1)
-        worst = np.max(t - gap)
-        unsure = np.flatnonzero(d[:, -1] - rmax < t)  # a farther disc might still reach the circle
-        if len(unsure) and k < s.n_discs:
-            near = tree.query_ball_point(v[unsure], t[unsure] + rmax)
-            for row, members in zip(unsure, near):
-                m = np.asarray(members, int)
-                worst = max(worst, t[row] - np.min(np.linalg.norm(s.centres[m] - v[row], axis=1) - s.radii[m]))
+        # most circles are small: a bucket grid over the centres answers them; the few
+        # whose search square holds many discs (far hull circles) go to a KD-tree
+        worst, rest = _grid_worst(s.centres, s.radii, v, t, rmax, *_grid(s.centres), GRID_LIMIT)
+        if len(rest):
+            worst = max(worst, _kd_worst(s, v[rest], t[rest], rmax))
     if len(s.offsets):
         walls = v @ s.normals.T - s.offsets
         worst = max(worst, float(np.max(t[:, None] - walls)))
     return float(worst) / s.scale
+
+
+def _kd_worst(s, v, t, rmax) -> float:
+    """max over the circles (v, t) of (t - the least gap of a disc to v), by a KD-tree."""
+    tree = cKDTree(s.centres)
+    k = min(s.n_discs, 8)
+    d, idx = tree.query(v, k=k, workers=-1)
+    d, idx = d.reshape(len(t), k), idx.reshape(len(t), k)
+    worst = np.max(t - (d - s.radii[idx]).min(axis=1))
+    unsure = np.flatnonzero(d[:, -1] - rmax < t)  # a farther disc might still reach the circle
+    if len(unsure) and k < s.n_discs:
+        near = tree.query_ball_point(v[unsure], t[unsure] + rmax)
+        for row, members in zip(unsure, near):
+            m = np.asarray(members, int)
+            worst = max(worst, t[row] - np.min(np.linalg.norm(s.centres[m] - v[row], axis=1) - s.radii[m]))
+    return worst
+
+
+GRID_LIMIT = 128  # discs in a circle's search square beyond which the KD-tree answers it
+
+
+def _grid(centres):
+    """A bucket grid over the centres, about one per cell (at most 3 N + 1 cells):
+    (x0, y0, cell size, nx, ny, CSR start of each cell, centres by cell, count prefix sums)."""
+    lo, hi = centres.min(axis=0), centres.max(axis=0)
+    w, hgt = hi - lo
+    n = len(centres)
+    h = max(np.sqrt(w * hgt / n), max(w, hgt) / n) or 1.0
+    nx, ny = int(w / h) + 1, int(hgt / h) + 1
+    return (lo[0], lo[1], h, nx, ny) + _bucket(centres, lo[0], lo[1], h, nx, ny)
+
+
+@njit(cache=True, nogil=True)
+def _bucket(centres, x0, y0, h, nx, ny):
+    cell = np.empty(len(centres), np.int64)
+    for m in range(len(centres)):
+        cell[m] = min(int((centres[m, 1] - y0) / h), ny - 1) * nx + min(int((centres[m, 0] - x0) / h), nx - 1)
+    start = np.zeros(nx * ny + 1, np.int64)
+    for c in cell:
+        start[c + 1] += 1
+    prefix = np.zeros((ny + 1, nx + 1), np.int64)  # discs in cells [0, ix) x [0, iy)
+    for iy in range(ny):
+        for ix in range(nx):
+            prefix[iy + 1, ix + 1] = prefix[iy, ix + 1] + prefix[iy + 1, ix] - prefix[iy, ix] + start[iy * nx + ix + 1]
+    for c in range(nx * ny):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    items = np.empty(len(centres), np.int64)
+    for m in range(len(centres)):
+        items[fill[cell[m]]] = m
+        fill[cell[m]] += 1
+    return start, items, prefix
+
+
+@njit(cache=True, nogil=True)
+def _grid_worst(centres, radii, v, t, rmax, x0, y0, h, nx, ny, start, items, prefix, limit):
+    """max over the circles of (t - the least gap of a disc to their centre), over those whose
+    search square (every disc that can reach the circle: centre within t + rmax) holds at
+    most ``limit`` discs; and the rows of the others."""
+    worst = -np.inf
+    rest = np.zeros(len(t), np.bool_)
+    for p in range(len(t)):
+        reach = t[p] + rmax
+        fx0, fx1 = (v[p, 0] - reach - x0) / h, (v[p, 0] + reach - x0) / h
+        fy0, fy1 = (v[p, 1] - reach - y0) / h, (v[p, 1] + reach - y0) / h
+        if not (np.isfinite(fx0) and np.isfinite(fx1) and np.isfinite(fy0) and np.isfinite(fy1)):
+            rest[p] = True
+            continue
+        ix0, ix1 = int(min(max(fx0, 0.0), nx - 1)), int(min(max(fx1, 0.0), nx - 1))
+        iy0, iy1 = int(min(max(fy0, 0.0), ny - 1)), int(min(max(fy1, 0.0), ny - 1))
+        count = prefix[iy1 + 1, ix1 + 1] - prefix[iy0, ix1 + 1] - prefix[iy1 + 1, ix0] + prefix[iy0, ix0]
+        if count > limit:
+            rest[p] = True
+            continue
+        least = np.inf
+        for iy in range(iy0, iy1 + 1):
+            for c in range(iy * nx + ix0, iy * nx + ix1 + 1):
+                for q in range(start[c], start[c + 1]):
+                    m = items[q]
+                    dx, dy = centres[m, 0] - v[p, 0], centres[m, 1] - v[p, 1]
+                    least = min(least, np.sqrt(dx * dx + dy * dy) - radii[m])
+        worst = max(worst, t[p] - least)
+    return worst, np.flatnonzero(rest)
 
 
 def domain_area(part, hull) -> float:

@@ -118,27 +118,34 @@ class HullSectors:
 def sinusoids(sites, i, k):
     """(a, b) of site k seen from disc i (broadcast; k may be a box side)."""
     i, k = np.broadcast_arrays(np.asarray(i), np.asarray(k))
-    n = sites.n_discs
-    shape = k.shape
-    i, k = i.reshape(-1), k.reshape(-1)
+    a, b = _sinusoids(sites.centres, sites.radii, sites.normals, sites.offsets, sites.n_discs,
+                      np.ascontiguousarray(i.reshape(-1), np.int64), np.ascontiguousarray(k.reshape(-1), np.int64))
+    return a.reshape(k.shape), b.reshape(k.shape + (2,))
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def sinusoid(centres, radii, normals, offsets, n, i, k):
+    """(a, bx, by) of site k seen from disc i (the module doc's closed forms)."""
+    if k < n:
+        dx = centres[k, 0] - centres[i, 0]
+        dy = centres[k, 1] - centres[i, 1]
+        dr = radii[k] - radii[i]
+        m = dx * dx + dy * dy - dr * dr
+        t = 2.0 / m
+        return 2.0 * dr / m, t * dx, t * dy
+    w = k - n
+    nx, ny = normals[w, 0], normals[w, 1]
+    h = centres[i, 0] * nx + centres[i, 1] * ny - offsets[w] + radii[i]
+    return 1.0 / h, -nx / h, -ny / h
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _sinusoids(centres, radii, normals, offsets, n, i, k):
     a = np.empty(len(k))
     b = np.empty((len(k), 2))
-    disc = k < n
-    d_ = np.flatnonzero(disc) if len(sites.offsets) else slice(None)
-    ci, ri = sites.centres[i[d_]], sites.radii[i[d_]]
-    d = sites.centres[k[d_]] - ci
-    dr = sites.radii[k[d_]] - ri
-    m = d[:, 0] ** 2 + d[:, 1] ** 2 - dr * dr
-    a[d_] = 2.0 * dr / m
-    b[d_] = (2.0 / m)[:, None] * d
-    if len(sites.offsets):
-        w = np.flatnonzero(~disc)
-        nrm = sites.normals[k[w] - n]
-        ci = sites.centres[i[w]]
-        h = ci[:, 0] * nrm[:, 0] + ci[:, 1] * nrm[:, 1] - sites.offsets[k[w] - n] + sites.radii[i[w]]
-        a[w] = 1.0 / h
-        b[w] = -nrm / h[:, None]
-    return a.reshape(shape), b.reshape(shape + (2,))
+    for r in range(len(k)):
+        a[r], b[r, 0], b[r, 1] = sinusoid(centres, radii, normals, offsets, n, i[r], k[r])
+    return a, b
 
 
 def positive_arc(a, b):
@@ -250,22 +257,7 @@ def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode
                 By[k] = 0.0
                 continue
             any_valid = True
-            if c < n_discs:
-                dx = centres[c, 0] - cx
-                dy = centres[c, 1] - cy
-                dr = radii[c] - ri
-                mm = dx * dx + dy * dy - dr * dr
-                A[k] = 2.0 * dr / mm
-                t2 = 2.0 / mm
-                Bx[k] = t2 * dx
-                By[k] = t2 * dy
-            else:
-                w = c - n_discs
-                nx, ny = normals[w, 0], normals[w, 1]
-                h = cx * nx + cy * ny - offsets[w] + ri
-                A[k] = 1.0 / h
-                Bx[k] = -nx / h
-                By[k] = -ny / h
+            A[k], Bx[k], By[k] = sinusoid(centres, radii, normals, offsets, n_discs, i, c)
         if not any_valid:
             failed[r] = True
             continue
