@@ -1172,7 +1172,8 @@ def test_empty_circle_check_grid_and_kd_paths_against_brute_force(layout):
     square holds many discs) gives the brute-force worst violation, on empty, violated and
     huge circles, circles outside the data, and degenerate grids (collinear centres, one disc)."""
     from gdmesh.geometry.sites import Sites
-    from gdmesh.partition.certificate import GRID_LIMIT, _grid, _grid_worst, _kd_worst
+    from gdmesh.geometry.grid import bucket_grid
+    from gdmesh.partition.certificate import GRID_LIMIT, _grid_worst, _kd_worst
 
     rng = np.random.default_rng(7)
     n = {"uniform": 3000, "clustered": 3000, "collinear": 500, "one disc": 1}[layout]
@@ -1195,7 +1196,7 @@ def test_empty_circle_check_grid_and_kd_paths_against_brute_force(layout):
     paths = set()
     for v, t in groups:
         brute = np.max(t - (np.linalg.norm(c[None] - v[:, None], axis=2) - r[None]).min(axis=1))
-        worst, rest = _grid_worst(s.centres, s.radii, v, t, r.max(), *_grid(s.centres), GRID_LIMIT)
+        worst, rest = _grid_worst(s.centres, s.radii, v, t, r.max(), *bucket_grid(s.centres), GRID_LIMIT)
         paths |= {len(rest) > 0, len(rest) < len(t)}
         if len(rest):
             worst = max(worst, _kd_worst(s, v[rest], t[rest], r.max()))

@@ -493,3 +493,37 @@ def test_touching_pairs_against_brute_force_on_a_packed_set():
     assert len(want) == 2 * n * (n - 1)
     np.testing.assert_array_equal(check.touching_pairs, want)
     assert len(check.touching_box) == 4 * (n - 1)
+
+
+@pytest.mark.parametrize("layout", ["uniform", "a dense cluster", "wide radii", "collinear"])
+def test_close_pairs_grid_path_equals_the_kd_trees(layout, monkeypatch):
+    """close_pairs answers most discs from a bucket grid (the rest, or everyone when many
+    search squares are full, from KD-trees): the same pairs and gaps as the KD-trees alone."""
+    import sys
+
+    validate_module = sys.modules["gdmesh.inclusions.validate"]
+    rng = np.random.default_rng(5)
+    n = 12000
+    c = rng.random((n, 2)) * 100
+    r = rng.uniform(0.1, 0.5, n)
+    if layout == "a dense cluster":  # (overlapping) their squares are full: the KD path for those only
+        c[:70] = 30 + rng.random((70, 2)) * 0.01
+    if layout == "wide radii":
+        r = np.exp(rng.uniform(np.log(0.01), np.log(3), n))
+    if layout == "collinear":
+        c[:, 1] = 1.0
+    g = validate_module.bucket_grid(c)
+    full = np.count_nonzero(validate_module._window_counts(c, r + r.max() + 0.05, *g[:5], g[7]) > 64)
+    assert (0 < full <= n // 100) == (layout == "a dense cluster")
+    for max_gap in (1e-9, 0.05, -0.02):
+        grid = close_pairs(c, r, max_gap)
+        monkeypatch.setattr(validate_module, "GRID_LIMIT", -1)  # every square is full: KD-trees only
+        kd = close_pairs(c, r, max_gap)
+        monkeypatch.undo()
+        assert len(grid[0]) > 0
+        assert np.array_equal(grid[0], kd[0]) and np.array_equal(grid[1], kd[1])
+    # and against brute force on the first 600
+    m = 600
+    d = np.linalg.norm(c[:m, None] - c[None, :m], axis=2) - r[:m, None] - r[None, :m]
+    i, j = np.nonzero(np.triu(d <= 0.05, 1))
+    assert np.array_equal(close_pairs(c[:m], r[:m], 0.05)[0], np.stack([i, j], 1))

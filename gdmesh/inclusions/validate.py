@@ -11,9 +11,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy.spatial import cKDTree
 
 from gdmesh.errors import InputError
+from gdmesh.geometry.grid import bucket_grid, window
 from gdmesh.inclusions.model import Box, InclusionSet
 
 #: touching is allowed: a gap down to -TOUCH_RTOL * (r_i + r_j) is a contact, not an overlap
@@ -48,6 +50,26 @@ def close_pairs(centres: np.ndarray, radii: np.ndarray, max_gap: float):
     n = len(radii)
     if n < 2:
         return np.empty((0, 2), np.int64), np.empty(0)
+    # a bucket grid answers the discs whose search square holds few others; if many do
+    # not (radii spread widely, clusters), the radius-bucketed KD-trees answer all
+    reach = radii + radii.max() + max_gap
+    grid = bucket_grid(centres)
+    counts = _window_counts(centres, reach, *grid[:5], grid[7])
+    if np.count_nonzero(counts > GRID_LIMIT) <= n // 100:
+        few = counts <= GRID_LIMIT
+        pairs, gaps = _grid_pairs(centres, radii, reach, few, max_gap, *grid)
+        rest = np.flatnonzero(~few)
+        if len(rest):
+            tree = cKDTree(centres)
+            near = tree.query_ball_point(centres[rest], reach[rest])
+            other = np.array([(i, j) for i, js in zip(rest.tolist(), near) for j in js if j != i], np.int64)
+            other = np.sort(other.reshape(-1, 2), axis=1)
+            g = np.linalg.norm(centres[other[:, 0]] - centres[other[:, 1]], axis=1) - radii[other].sum(axis=1)
+            pairs, gaps = np.concatenate([pairs, other[g <= max_gap]]), np.concatenate([gaps, g[g <= max_gap]])
+            pairs, first = np.unique(pairs, axis=0, return_index=True)
+            gaps = gaps[first]
+        order = np.lexsort((pairs[:, 1], pairs[:, 0]))
+        return pairs[order], gaps[order]
     rmin = radii.min()
     level = np.floor(np.log2(radii / rmin)).astype(np.int64)
     levels = np.unique(level)
@@ -71,6 +93,45 @@ def close_pairs(centres: np.ndarray, radii: np.ndarray, max_gap: float):
     pairs, gaps = pairs[keep], gaps[keep]
     order = np.lexsort((pairs[:, 1], pairs[:, 0]))
     return pairs[order].astype(np.int64), gaps[order]
+
+
+GRID_LIMIT = 64  # discs in a search square beyond which a disc is not answered from the grid
+
+
+@njit(cache=True, nogil=True)
+def _window_counts(centres, reach, x0, y0, h, nx, ny, prefix):
+    counts = np.empty(len(centres), np.int64)
+    for i in range(len(centres)):
+        counts[i] = window(centres[i, 0], centres[i, 1], reach[i], x0, y0, h, nx, ny, prefix)[4]
+    return counts
+
+
+@njit(cache=True, nogil=True)
+def _grid_pairs(centres, radii, reach, few, max_gap, x0, y0, h, nx, ny, start, items, prefix):
+    """The pairs i < j with gap <= max_gap, from the discs i marked ``few`` (counted, then filled)."""
+    total = 0
+    for fill in (False, True):
+        if fill:
+            pairs, gaps = np.empty((total, 2), np.int64), np.empty(total)
+        k = 0
+        for i in range(len(centres)):
+            if not few[i]:
+                continue
+            ix0, ix1, iy0, iy1, _ = window(centres[i, 0], centres[i, 1], reach[i], x0, y0, h, nx, ny, prefix)
+            for iy in range(iy0, iy1 + 1):
+                for c in range(iy * nx + ix0, iy * nx + ix1 + 1):
+                    for q in range(start[c], start[c + 1]):
+                        j = items[q]
+                        if j <= i:
+                            continue
+                        dx, dy = centres[i, 0] - centres[j, 0], centres[i, 1] - centres[j, 1]
+                        gap = np.sqrt(dx * dx + dy * dy) - (radii[i] + radii[j])
+                        if gap <= max_gap:
+                            if fill:
+                                pairs[k, 0], pairs[k, 1], gaps[k] = i, j, gap
+                            k += 1
+        total = k
+    return pairs, gaps
 
 
 def validate_box(box: Box, where: str) -> None:

@@ -17,6 +17,8 @@ import numpy as np
 from numba import njit
 from scipy.spatial import cKDTree
 
+from gdmesh.geometry.grid import bucket_grid, window
+
 EMPTY_RTOL = 1e-8  # of the input size: round-off plus the co-circular merge tolerance
 AREA_RTOL = 1e-9
 
@@ -100,7 +102,7 @@ def worst_empty_violation(part) -> float:
         rmax = s.radii.max()
         # most circles are small: a bucket grid over the centres answers them; the few
         # whose search square holds many discs (far hull circles) go to a KD-tree
-        worst, rest = _grid_worst(s.centres, s.radii, v, t, rmax, *_grid(s.centres), GRID_LIMIT)
+        worst, rest = _grid_worst(s.centres, s.radii, v, t, rmax, *bucket_grid(s.centres), GRID_LIMIT)
         if len(rest):
             worst = max(worst, _kd_worst(s, v[rest], t[rest], rmax))
     if len(s.offsets):
@@ -128,39 +130,6 @@ def _kd_worst(s, v, t, rmax) -> float:
 GRID_LIMIT = 128  # discs in a circle's search square beyond which the KD-tree answers it
 
 
-def _grid(centres):
-    """A bucket grid over the centres, about one per cell (at most 3 N + 1 cells):
-    (x0, y0, cell size, nx, ny, CSR start of each cell, centres by cell, count prefix sums)."""
-    lo, hi = centres.min(axis=0), centres.max(axis=0)
-    w, hgt = hi - lo
-    n = len(centres)
-    h = max(np.sqrt(w * hgt / n), max(w, hgt) / n) or 1.0
-    nx, ny = int(w / h) + 1, int(hgt / h) + 1
-    return (lo[0], lo[1], h, nx, ny) + _bucket(centres, lo[0], lo[1], h, nx, ny)
-
-
-@njit(cache=True, nogil=True)
-def _bucket(centres, x0, y0, h, nx, ny):
-    cell = np.empty(len(centres), np.int64)
-    for m in range(len(centres)):
-        cell[m] = min(int((centres[m, 1] - y0) / h), ny - 1) * nx + min(int((centres[m, 0] - x0) / h), nx - 1)
-    start = np.zeros(nx * ny + 1, np.int64)
-    for c in cell:
-        start[c + 1] += 1
-    prefix = np.zeros((ny + 1, nx + 1), np.int64)  # discs in cells [0, ix) x [0, iy)
-    for iy in range(ny):
-        for ix in range(nx):
-            prefix[iy + 1, ix + 1] = prefix[iy, ix + 1] + prefix[iy + 1, ix] - prefix[iy, ix] + start[iy * nx + ix + 1]
-    for c in range(nx * ny):
-        start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    items = np.empty(len(centres), np.int64)
-    for m in range(len(centres)):
-        items[fill[cell[m]]] = m
-        fill[cell[m]] += 1
-    return start, items, prefix
-
-
 @njit(cache=True, nogil=True)
 def _grid_worst(centres, radii, v, t, rmax, x0, y0, h, nx, ny, start, items, prefix, limit):
     """max over the circles of (t - the least gap of a disc to their centre), over those whose
@@ -169,16 +138,8 @@ def _grid_worst(centres, radii, v, t, rmax, x0, y0, h, nx, ny, start, items, pre
     worst = -np.inf
     rest = np.zeros(len(t), np.bool_)
     for p in range(len(t)):
-        reach = t[p] + rmax
-        fx0, fx1 = (v[p, 0] - reach - x0) / h, (v[p, 0] + reach - x0) / h
-        fy0, fy1 = (v[p, 1] - reach - y0) / h, (v[p, 1] + reach - y0) / h
-        if not (np.isfinite(fx0) and np.isfinite(fx1) and np.isfinite(fy0) and np.isfinite(fy1)):
-            rest[p] = True
-            continue
-        ix0, ix1 = int(min(max(fx0, 0.0), nx - 1)), int(min(max(fx1, 0.0), nx - 1))
-        iy0, iy1 = int(min(max(fy0, 0.0), ny - 1)), int(min(max(fy1, 0.0), ny - 1))
-        count = prefix[iy1 + 1, ix1 + 1] - prefix[iy0, ix1 + 1] - prefix[iy1 + 1, ix0] + prefix[iy0, ix0]
-        if count > limit:
+        ix0, ix1, iy0, iy1, count = window(v[p, 0], v[p, 1], t[p] + rmax, x0, y0, h, nx, ny, prefix)
+        if count < 0 or count > limit:
             rest[p] = True
             continue
         least = np.inf

@@ -294,6 +294,9 @@ def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode
             kk = -1
             k2 = -1
             for k in range(kw):
+                if cand[r, k] < 0:  # padding: never a takeover
+                    pseudo[k] = np.inf
+                    continue
                 dbx = cs * Bx[k] + sn * By[k] - bjx
                 dby = cs * By[k] - sn * Bx[k] - bjy
                 ndb2 = dbx * dbx + dby * dby
@@ -323,13 +326,13 @@ def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode
                 elif k2 < 0 or p < pseudo[k2]:
                     k2 = k
             ukx, uky = ux[kk], uy[kk]
-            if np.isfinite(pseudo[kk]):
+            if kk >= 0 and np.isfinite(pseudo[kk]):
                 d_best = _mod2pi(math.atan2(uky, ukx)) - ANGLE_TOL
             else:
                 d_best = np.inf
             tie = False
             if kw > 1:
-                if np.isfinite(pseudo[k2]):
+                if k2 >= 0 and np.isfinite(pseudo[k2]):
                     d_two = _mod2pi(math.atan2(uy[k2], ux[k2])) - ANGLE_TOL
                 else:
                     d_two = np.inf
