@@ -1083,7 +1083,8 @@ def test_circle_rounds_that_cycle_go_on_to_the_exact_round(monkeypatch):
 
 def test_confirmation_keys_do_not_overflow_near_the_site_limit():
     """A vertex found by its three discs is confirmed also when the site numbers are ~1.4e6
-    (the old key, code * 3 + corner, wrapped around 2^63 from 1.46e6 sites on)."""
+    (the old key, code * 3 + corner, wrapped around 2^63 from 1.46e6 sites on); one found
+    twice by one disc and never by another is not."""
     from types import SimpleNamespace
 
     import gdmesh.partition.build as B
@@ -1097,6 +1098,11 @@ def test_confirmation_keys_do_not_overflow_near_the_site_limit():
     short = WalkResult(res.vertex_sites[:2], res.vertex_x[:2], res.vertex_t[:2], res.vertex_tie[:2],
                        *list(dataclasses.astuple(res))[4:])
     assert B._unconfirmed(SimpleNamespace(n_discs=v, n_sites=v), short, None) == {i: {j, k}, j: {i, k}, k: {i, j}}
+    # found twice by one disc is not found by the third; a box side's corner is not expected
+    twice = WalkResult(res.vertex_sites[[0, 0, 1]], *list(dataclasses.astuple(short))[1:])
+    twice.vertex_x, twice.vertex_t, twice.vertex_tie = np.zeros((3, 2)), np.ones(3), np.zeros(3, bool)
+    assert B._unconfirmed(SimpleNamespace(n_discs=v, n_sites=v), twice, None) == {i: {j, k}, j: {i, k}, k: {i, j}}
+    assert B._unconfirmed(SimpleNamespace(n_discs=v - 1, n_sites=v), short, None) == {}  # k is a side
 
 
 def test_too_many_sites_is_refused_plainly():

@@ -30,6 +30,11 @@ def partition_arrays(part, materials=None) -> dict:
     for name in ARRAYS:
         out[name] = getattr(part, name)
     out["triangle_neighbors"] = part.triangle_neighbors
+    for name, value in out.items():
+        # indices as int32, as scipy.spatial's: the partition's size limit (MAX_SITES sites, so at
+        # most 3 of them channels and 6 of them channel ends) keeps every index below 2^31
+        if value.dtype.kind == "i":
+            out[name] = value.astype(np.int32)
     out["certificate"] = np.array(json.dumps(part.certificate, sort_keys=True))
     return out
 

@@ -528,14 +528,6 @@ def vertex_events(sites, hull, fast=False) -> WalkResult:
     return _walk_rounds(sites, hull, fast=fast)
 
 
-def _sorted_counts(sorted_x):
-    """Unique values and counts of an already sorted array."""
-    if not len(sorted_x):
-        return sorted_x, np.zeros(0, np.int64)
-    start = np.flatnonzero(np.r_[True, sorted_x[1:] != sorted_x[:-1]])
-    return sorted_x[start], np.diff(np.r_[start, len(sorted_x)])
-
-
 def _sorted_pairs(codes, corner, v):
     """(codes, corner) pairs in sorted order; one packed sort (no permutation) where code * 4 + corner fits."""
     if 4 * v ** 3 < 2 ** 63:
@@ -555,23 +547,18 @@ def _unconfirmed(sites, res, hull) -> dict:
     vs, vx, vtie = res.vertex_sites, res.vertex_x, res.vertex_tie
     codes, corner = rotation_codes(vs, v)
     # each disc corner of a vertex must find it (once or more)
-    c, k = _sorted_pairs(codes, corner, v)
-    first = np.r_[True, (c[1:] != c[:-1]) | (k[1:] != k[:-1])] if len(c) else np.zeros(0, bool)
-    keys, counts = _sorted_counts(c[first])
-    key_sites = np.stack([keys // (v * v), (keys // v) % v, keys % v], 1)
-    expected = (key_sites < n).sum(axis=1)
+    keys = _short_codes(*_sorted_pairs(codes, corner, v), v, n)
     need: dict = {}
-    short = counts < expected
     tie_keys = np.unique(codes[vtie])
     if len(tie_keys):
         # co-circular sites: the discs find different triples at one point; it is
         # confirmed when every disc of the polygon found some triple there
         at = np.flatnonzero(np.isin(codes, tie_keys))
         ok_keys = _confirmed_polygons(sites, canonical_triples(vs[at]), vx[at], vs[at, 0], codes[at])
-        short &= ~np.isin(keys, ok_keys)
+        keys = keys[~np.isin(keys, ok_keys)]
     # a vertex not found by all its discs is wrong or missed: walk all of them again
-    for kidx in np.flatnonzero(short):
-        members = [int(x) for x in key_sites[kidx]]
+    for key in keys.tolist():
+        members = [key // (v * v), (key // v) % v, key % v]
         for m in members:
             if m < n:
                 need.setdefault(m, set()).update(x for x in members if x != m)
@@ -583,6 +570,27 @@ def _unconfirmed(sites, res, hull) -> dict:
             need.setdefault(i, set()).add(j)
             need.setdefault(j, set()).add(i)
     return need
+
+
+@njit(cache=True, nogil=True)
+def _short_codes(codes, corner, v, n):
+    """The codes, in sorted (code, corner) pairs, that fewer corners found than the
+    triple has discs."""
+    out = np.empty(len(codes), np.int64)
+    found = 0
+    start = 0
+    while start < len(codes):
+        stop, corners = start + 1, 1
+        while stop < len(codes) and codes[stop] == codes[start]:
+            corners += corner[stop] != corner[stop - 1]
+            stop += 1
+        key = codes[start]
+        discs = (key // (v * v) < n) + ((key // v) % v < n) + (key % v < n)
+        if corners < discs:
+            out[found] = key
+            found += 1
+        start = stop
+    return out[:found].copy()
 
 
 def _confirmed_polygons(sites, triples, xs, finder, codes):
