@@ -197,10 +197,27 @@ def _candidates(tree, sites, discs, k, extra):
 def _walk_compact(sites, discs, cand, sectors, far=None):
     """Walk rows with their candidates first, each with a step budget for its own number
     of them (``sectors``: the hull's, in hull mode; None in a box; ``far``: see walk)."""
-    cand = -np.sort(-cand, axis=1)  # valid entries (>= 0) first, -1 padding last
-    width = (cand >= 0).sum(axis=1)
-    cand = cand[:, :max(int(width.max(initial=0)), 1)]
+    cand, width = _valid_first(np.ascontiguousarray(cand, np.int64))
     return walk(sites, discs, cand, sectors is not None, max_steps=2 * width + 16, sectors=sectors, far=far)
+
+
+@njit(cache=True, nogil=True)
+def _valid_first(cand):
+    """Each row's candidates in decreasing order (-1 padding last), trimmed to the widest
+    row (at least one column), and each row's number of candidates."""
+    m, k = cand.shape
+    width = np.zeros(m, np.int64)
+    for r in range(m):
+        for c in range(k):
+            width[r] += cand[r, c] >= 0
+    out = np.full((m, max(width.max() if m else 0, 1)), -1, np.int64)
+    row = np.empty(k, np.int64)
+    for r in range(m):
+        row[:] = cand[r]
+        row.sort()
+        for c in range(width[r]):
+            out[r, c] = row[k - 1 - c]
+    return out, width
 
 
 def _ball_groups(tree, sites, discs, reach, extra, budget=1 << 22):

@@ -165,20 +165,23 @@ def walk(sites, discs, candidates, hull_mode: bool, max_steps=None,
     disc_hull(sites)); a sector's previous and next discs must be candidates.
     ``far`` (a bool per disc): cells the hull says are bounded whose far vertices
     count all the same (only round-off is at infinity, as on the hull).
-    Chunks are independent and run on all cores (numpy releases the GIL); the
-    result does not depend on the number of threads.
+    Chunks are independent and run on all cores; the result does not depend on
+    the number of threads.
     """
     if hull_mode and sectors is None:
         from gdmesh.geometry.hull import disc_hull
         sectors = HullSectors.from_hull(disc_hull(sites.centres, sites.radii), sites.n_discs)
-    chunk = max(1, (1 << 16) // max(candidates.shape[1], 1))  # rows x candidates stays cache-sized
+    # a few chunks per core: each is a compiled loop that holds no GIL (small chunks cost
+    # more in their output buffers' fresh pages than they gain)
+    workers = os.cpu_count() or 1
+    chunk = max(1 << 12, -(-len(discs) // (4 * workers)))
     starts = range(0, max(len(discs), 1), chunk)
     far = np.zeros(sites.n_discs, bool) if far is None else far
     steps = np.broadcast_to(np.asarray(2 * candidates.shape[1] + 8 if max_steps is None else max_steps, np.int64),
                             (len(discs),))
     job = lambda s: _walk_chunk(sites, discs[s:s + chunk], candidates[s:s + chunk], sectors if hull_mode else None,
                                 steps[s:s + chunk], far[discs[s:s + chunk]])
-    workers = min(os.cpu_count() or 1, len(starts))
+    workers = min(workers, len(starts))
     if workers > 1:
         with ThreadPoolExecutor(workers) as pool:
             parts = list(pool.map(job, starts))
