@@ -86,68 +86,80 @@ def _build(centres, radii, box, check, fast) -> Partition:
 def _relabel(part, label, sites) -> Partition:
     """The partition in input site numbers, in its documented order: triangles
     rotated to start at their smallest site and sorted by their sites, channels
-    sorted by their sites. Takes ``part``'s arrays: each group is dropped from it
-    once its new one is made (at 10^6 discs the two partitions would be 1.3 GB)."""
-    take = lambda *names: [part.__dict__.pop(x) for x in names]  # noqa: E731
+    sorted by their sites. In place, on ``part``'s own arrays (at 10^6 discs a
+    second partition would be 0.7 GB of fresh pages)."""
     v = sites.n_sites
-    ts = label[part.triangle_sites]
-    rot = np.argmin(ts, axis=1)
-    ts = ts[np.arange(len(ts))[:, None], (rot[:, None] + np.arange(3)) % 3]
+    ts, pts, tch = part.triangle_sites, part.triangle_points, part.triangle_channels
+    _relabel_rotate(ts, pts, tch, label)
     triple_codes(ts[:0], v)  # the overflow check: the order is by (ts0, ts1, ts2)
     t_order = group_sort(ts[:, 0], ts[:, 1] * v + ts[:, 2])
-    cs = label[part.channel_sites]
+    cs = part.channel_sites
+    _relabel_rows(cs, label)
     c_order = group_sort(cs[:, 0], cs[:, 1])
     t_new, c_new = (np.empty(len(o), np.int64) for o in (t_order, c_order))
     t_new[t_order] = np.arange(len(t_order))
     c_new[c_order] = np.arange(len(c_order))
-    channels = _permute_channels(c_order, cs, t_new, *take("channel_triangles", "channel_range", "channel_corners"))
-    del cs, part.channel_sites
-    triangles = _permute_triangles(t_order, rot, ts, c_new, *take("triangle_points", "triangle_center",
-                                                                   "triangle_radius", "triangle_split",
-                                                                   "triangle_channels"))
-    del ts, part.triangle_sites
-    indptr, site_ch = site_channel_lists(channels[0], v)
-    return Partition(
-        sites=sites, **dict(zip(("triangle_sites", "triangle_points", "triangle_center", "triangle_radius",
-                                 "triangle_split", "triangle_channels"), triangles)),
-        **dict(zip(("channel_sites", "channel_triangles", "channel_range", "channel_corners"), channels)),
-        site_channels_indptr=indptr, site_channels=site_ch,
-        split_sites_indptr=part.split_sites_indptr, split_sites=label[part.split_sites],
-        certificate=part.certificate)
+    _renumber(part.channel_triangles, t_new)
+    _renumber(tch, c_new)
+    for order, arrays in ((c_order, (cs, part.channel_triangles, part.channel_range, part.channel_corners)),
+                          (t_order, (ts, pts, part.triangle_center, part.triangle_radius, part.triangle_split, tch))):
+        done = np.zeros(len(order), np.bool_)
+        for x in arrays:
+            assert x.flags.c_contiguous  # (the rows are permuted through a reshaped view)
+            done[:] = False
+            _permute_rows(x.reshape(len(order), x[0].size if len(x) else 0), order, done)
+    indptr, site_ch = site_channel_lists(cs, v)
+    part.sites, part.site_channels_indptr, part.site_channels = sites, indptr, site_ch
+    part.split_sites = label[part.split_sites]
+    return part
 
 
 @njit(cache=True, nogil=True)
-def _permute_channels(order, cs, t_new, ct, rng, corners):
-    """Channels in their new order; their triangles renumbered (-1 stays -1)."""
-    out = (np.empty_like(cs), np.empty_like(ct), np.empty_like(rng), np.empty_like(corners))
-    for p in range(len(order)):
-        o = order[p]
+def _relabel_rotate(ts, pts, tch, label):
+    """Triangles' sites relabelled, each triangle rotated to start at its smallest one."""
+    for t in range(len(ts)):
+        a, b, c = label[ts[t, 0]], label[ts[t, 1]], label[ts[t, 2]]
+        r = 0 if a <= b and a <= c else (1 if b <= c else 2)  # as argmin: the first smallest
+        ts[t, 0], ts[t, 1], ts[t, 2] = a, b, c
+        for x in (ts, tch):
+            x[t, 0], x[t, 1], x[t, 2] = x[t, r], x[t, (r + 1) % 3], x[t, (r + 2) % 3]
         for k in range(2):
-            out[0][p, k] = cs[o, k]
-            out[1][p, k] = t_new[ct[o, k]] if ct[o, k] >= 0 else -1
-            out[2][p, k] = rng[o, k]
-        out[3][p] = corners[o]
-    return out
+            pts[t, 0, k], pts[t, 1, k], pts[t, 2, k] = pts[t, r, k], pts[t, (r + 1) % 3, k], pts[t, (r + 2) % 3, k]
 
 
 @njit(cache=True, nogil=True)
-def _permute_triangles(order, rot, ts, c_new, pts, centre, radius, split, tch):
-    """Triangles in their new order, each rotated by ``rot`` (``ts``: already rotated);
-    their channels renumbered (-1 stays -1)."""
-    t = len(order)
-    out = (np.empty_like(ts), np.empty_like(pts), np.empty_like(centre), np.empty_like(radius), np.empty_like(split),
-           np.empty_like(tch))
-    for p in range(t):
-        o = order[p]
-        for k in range(3):
-            q = (rot[o] + k) % 3
-            out[0][p, k] = ts[o, k]
-            out[1][p, k] = pts[o, q]
-            out[5][p, k] = c_new[tch[o, q]] if tch[o, q] >= 0 else -1
-        out[2][p] = centre[o]
-        out[3][p] = radius[o]
-        out[4][p] = split[o]
-    return out
+def _relabel_rows(x, label):
+    for p in range(len(x)):
+        for k in range(x.shape[1]):
+            x[p, k] = label[x[p, k]]
+
+
+@njit(cache=True, nogil=True)
+def _renumber(x, new):
+    """Indices renumbered in place (-1 stays -1)."""
+    for p in range(len(x)):
+        for k in range(x.shape[1]):
+            if x[p, k] >= 0:
+                x[p, k] = new[x[p, k]]
+
+
+@njit(cache=True, nogil=True)
+def _permute_rows(x, order, done):
+    """x[p] = x[order[p]] for every row, in place (cycle by cycle)."""
+    row = np.empty(x.shape[1], x.dtype)
+    for start in range(len(order)):
+        if done[start]:
+            continue
+        row[:] = x[start]
+        q = start
+        while True:
+            done[q] = True
+            src = order[q]
+            if src == start:
+                x[q] = row
+                break
+            x[q] = x[src]
+            q = src
 
 
 # ---------------------------------------------------------------- vertices
