@@ -86,8 +86,8 @@ def _build(centres, radii, box, check, fast) -> Partition:
 def _relabel(part, label, sites) -> Partition:
     """The partition in input site numbers, in its documented order: triangles
     rotated to start at their smallest site and sorted by their sites, channels
-    sorted by their sites. In place, on ``part``'s own arrays (at 10^6 discs a
-    second partition would be 0.7 GB of fresh pages)."""
+    sorted by their sites. On ``part``'s own arrays (at 10^6 discs a second
+    partition would be 0.7 GB of fresh pages)."""
     v = sites.n_sites
     ts, pts, tch = part.triangle_sites, part.triangle_points, part.triangle_channels
     _relabel_rotate(ts, pts, tch, label)
@@ -101,13 +101,15 @@ def _relabel(part, label, sites) -> Partition:
     c_new[c_order] = np.arange(len(c_order))
     _renumber(part.channel_triangles, t_new)
     _renumber(tch, c_new)
-    for order, arrays in ((c_order, (cs, part.channel_triangles, part.channel_range, part.channel_corners)),
-                          (t_order, (ts, pts, part.triangle_center, part.triangle_radius, part.triangle_split, tch))):
-        done = np.zeros(len(order), np.bool_)
-        for x in arrays:
-            assert x.flags.c_contiguous  # (the rows are permuted through a reshaped view)
-            done[:] = False
-            _permute_rows(x.reshape(len(order), x[0].size if len(x) else 0), order, done)
+    del ts, pts, tch, cs
+    # one array at a time, each freed once its new one is made (a gather, not cycles in
+    # place: cycles chain their cache misses)
+    for order, names in ((c_order, ("channel_sites", "channel_triangles", "channel_range", "channel_corners")),
+                         (t_order, ("triangle_sites", "triangle_points", "triangle_center", "triangle_radius",
+                                    "triangle_split", "triangle_channels"))):
+        for name in names:
+            setattr(part, name, getattr(part, name)[order])
+    cs = part.channel_sites
     indptr, site_ch = site_channel_lists(cs, v)
     part.sites, part.site_channels_indptr, part.site_channels = sites, indptr, site_ch
     part.split_sites = label[part.split_sites]
@@ -141,25 +143,6 @@ def _renumber(x, new):
         for k in range(x.shape[1]):
             if x[p, k] >= 0:
                 x[p, k] = new[x[p, k]]
-
-
-@njit(cache=True, nogil=True)
-def _permute_rows(x, order, done):
-    """x[p] = x[order[p]] for every row, in place (cycle by cycle)."""
-    row = np.empty(x.shape[1], x.dtype)
-    for start in range(len(order)):
-        if done[start]:
-            continue
-        row[:] = x[start]
-        q = start
-        while True:
-            done[q] = True
-            src = order[q]
-            if src == start:
-                x[q] = row
-                break
-            x[q] = x[src]
-            q = src
 
 
 # ---------------------------------------------------------------- vertices
