@@ -182,11 +182,22 @@ def _candidates(tree, sites, discs, k, extra):
         cand, bound = np.zeros((len(discs), 0), np.int64), np.full(len(discs), np.inf)
     if sites.box is not None:
         # the box sides; one farther than any disc left out cannot matter (its gap >= bound >= 2 reach)
-        gap = sites.centres[discs] @ sites.normals.T - sites.offsets - sites.radii[discs][:, None]
-        extra = np.where(gap < bound[:, None], n + np.arange(len(sites.offsets)), -1)
-    else:
-        extra = extra[discs]
-    return np.concatenate([cand, extra], axis=1), bound
+        return _with_sides(cand, discs, bound, sites.centres, sites.radii, sites.normals, sites.offsets, n), bound
+    return np.concatenate([cand, extra[discs]], axis=1), bound
+
+
+@njit(cache=True, nogil=True)
+def _with_sides(cand, discs, bound, centres, radii, normals, offsets, n):
+    """The candidates, then a column per box side: the side where its gap is below bound, else -1."""
+    m, k = cand.shape
+    out = np.empty((m, k + len(offsets)), np.int64)
+    for r in range(m):
+        out[r, :k] = cand[r]
+        i = discs[r]
+        for w in range(len(offsets)):
+            gap = centres[i, 0] * normals[w, 0] + centres[i, 1] * normals[w, 1] - offsets[w] - radii[i]
+            out[r, k + w] = n + w if gap < bound[r] else -1
+    return out
 
 
 def _walk_compact(sites, discs, cand, sectors, far=None):
