@@ -94,15 +94,10 @@ class Sites:
     def parameter(self, p: np.ndarray, site: np.ndarray) -> np.ndarray:
         """The boundary parameter s of points p lying on the sites (see module doc)."""
         site = np.asarray(site)
-        di = np.where(site < self.n_discs, site, 0)
-        v = p - self.centres[di]
-        s = np.arctan2(v[..., 1], v[..., 0])
-        if len(self.offsets):
-            wi = np.where(site < self.n_discs, 0, site - self.n_discs)
-            n = self.normals[wi]
-            tau = np.stack([-n[..., 1], n[..., 0]], axis=-1)
-            s = np.where(site < self.n_discs, s, np.einsum("...k,...k->...", p, tau))
-        return s
+        shape = np.broadcast_shapes(p.shape[:-1], site.shape)
+        pf = np.ascontiguousarray(np.broadcast_to(p, shape + (2,)).reshape(-1, 2))
+        sf = np.ascontiguousarray(np.broadcast_to(site, shape).reshape(-1), np.int64)
+        return _parameter(pf, sf, self.centres, self.normals, self.n_discs).reshape(shape)
 
 
 def spatial_order(centres: np.ndarray) -> np.ndarray:
@@ -140,4 +135,17 @@ def _project(x, site, centres, radii, normals, offsets, n):
             h = x[r, 0] * normals[w, 0] + x[r, 1] * normals[w, 1] - offsets[w]
             out[r, 0] = x[r, 0] - h * normals[w, 0]
             out[r, 1] = x[r, 1] - h * normals[w, 1]
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _parameter(p, site, centres, normals, n):
+    """The angle around a disc; on a side, tau . p with tau the inward normal turned by +90 degrees."""
+    out = np.empty(len(p))
+    for r in range(len(p)):
+        k = site[r]
+        if k < n:
+            out[r] = np.arctan2(p[r, 1] - centres[k, 1], p[r, 0] - centres[k, 0])
+        else:
+            out[r] = p[r, 0] * -normals[k - n, 1] + p[r, 1] * normals[k - n, 0]
     return out

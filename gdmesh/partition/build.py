@@ -26,7 +26,7 @@ from gdmesh.errors import CertificateError, InputError
 from gdmesh.geometry.hull import disc_hull
 from gdmesh.geometry.sites import Sites, spatial_order
 from gdmesh.partition.assemble import (MAX_SITES, assemble_channels, assemble_triangles, canonical_triples, close_clusters,
-                                       group_sort, merge_tolerance, rotation_codes, site_channel_lists, site_index,
+                                       group_sort, merge_tolerance, rotation_codes, site_channel_lists,
                                        triple_codes)
 from gdmesh.partition.certificate import certify
 from gdmesh.partition.model import Partition
@@ -449,22 +449,7 @@ class _Events:
     not copied out of the first round's millions."""
 
     def __init__(self):
-        self.parts, self.live, self.by_site = [], [], []  # WalkResult; (vertex, hull, failed) masks; index
-
-    def _rows_with(self, k, mark):
-        """The vertex rows of part k with a marked site: from a site -> rows index (built once)
-        in large parts, so that a round with a few cells to judge does not scan millions."""
-        p = self.parts[k]
-        if len(p.vertex_t) < 1 << 16:
-            return np.flatnonzero(mark[p.vertex_sites].any(axis=1))
-        if self.by_site[k] is None:
-            indptr, at = site_index(p.vertex_sites.reshape(-1), len(mark))
-            self.by_site[k] = (at // 3, indptr)
-        rows, indptr = self.by_site[k]
-        marked = np.flatnonzero(mark)
-        lo, cnt = indptr[marked], indptr[marked + 1] - indptr[marked]
-        at = np.repeat(lo - np.r_[0, np.cumsum(cnt)[:-1]], cnt) + np.arange(int(cnt.sum()))
-        return np.unique(rows[at])
+        self.parts, self.live = [], []  # WalkResult; (vertex, hull, failed) masks
 
     def replace(self, redo, new: WalkResult) -> None:
         """``new`` holds the events of the discs ``redo`` (a bool per disc) from now on."""
@@ -473,7 +458,6 @@ class _Events:
             lh &= ~redo[p.hull_sites[:, 0]]
             lf &= ~redo[p.failed_discs]
         self.parts.append(new)
-        self.by_site.append(None)
         self.live.append(tuple(np.ones(len(x), bool) for x in (new.vertex_t, new.hull_angle, new.failed_discs)))
 
     def focused(self, focus, v, finders=None, owned=False) -> WalkResult:
@@ -503,13 +487,42 @@ class _Events:
                 if not len(grow):
                     break
                 mark[grow] = True
-            keep = [(lambda at: at[k[at]])(self._rows_with(q, mark)) for q, k in enumerate(keep)]
+            keep = [(lambda at: at[k[at]])(_rows_with(p.vertex_sites, mark)) for p, k in zip(self.parts, keep)]
         whole = lambda k: k.dtype == bool and k.all()  # noqa: E731  (a part left whole is not copied)
         return WalkResult.concat([
             p if whole(k) and whole(lh) and whole(lf) else
-            WalkResult(p.vertex_sites[k], p.vertex_x[k], p.vertex_t[k], p.vertex_tie[k], p.hull_sites[lh],
-                       p.hull_angle[lh], p.hull_kind[lh], p.failed_discs[lf])
+            WalkResult(*(_compact_rows(k, p.vertex_sites, p.vertex_x, p.vertex_t, p.vertex_tie) if k.dtype == bool else
+                         (p.vertex_sites[k], p.vertex_x[k], p.vertex_t[k], p.vertex_tie[k])),
+                       p.hull_sites[lh], p.hull_angle[lh], p.hull_kind[lh], p.failed_discs[lf])
             for p, k, lh, lf in zip(self.parts, keep, live_h, live_f)])
+
+
+@njit(cache=True, nogil=True)
+def _rows_with(vertex_sites, mark):
+    """The rows with a marked site (one pass: a round with a few cells to judge)."""
+    out = np.empty(len(vertex_sites), np.int64)
+    count = 0
+    for r in range(len(vertex_sites)):
+        if mark[vertex_sites[r, 0]] or mark[vertex_sites[r, 1]] or mark[vertex_sites[r, 2]]:
+            out[count] = r
+            count += 1
+    return out[:count].copy()
+
+
+@njit(cache=True, nogil=True)
+def _compact_rows(keep, sites, x, t, tie):
+    """The vertex rows kept, in one pass."""
+    m = np.count_nonzero(keep)
+    out = (np.empty((m, 3), sites.dtype), np.empty((m, 2)), np.empty(m), np.empty(m, np.bool_))
+    q = 0
+    for r in range(len(keep)):
+        if keep[r]:
+            out[0][q] = sites[r]
+            out[1][q] = x[r]
+            out[2][q] = t[r]
+            out[3][q] = tie[r]
+            q += 1
+    return out
 
 
 def _circle_violators(tree, sites, res, cells) -> dict:
