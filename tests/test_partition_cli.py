@@ -36,6 +36,24 @@ def test_json_and_npz_hold_the_same_partition(tmp_path):
     assert doc["certificate"]["ok"] and doc["certificate"]["euler"]["V-E+T"] == 1
 
 
+def test_npz_holds_every_array_with_int32_indices(tmp_path):
+    """Every array of the partition, the indices as int32 (converted in slices while written)."""
+    from gdmesh.inclusions import read_inclusions
+    from gdmesh.io.partition_io import partition_arrays
+    from gdmesh.partition.build import build_partition
+
+    z = tmp_path / "p.npz"
+    assert run("partition", SAMPLES / "fig1_700.csv", "-o", z).exit_code == 0
+    inc = read_inclusions(str(SAMPLES / "fig1_700.csv"))
+    want = partition_arrays(build_partition(inc.centres, inc.radii, inc.box), materials=inc.materials)
+    arr = np.load(z)
+    assert sorted(arr.files) == sorted(want)
+    for name, value in want.items():
+        assert arr[name].dtype == (np.int32 if value.dtype.kind == "i" else value.dtype), name
+        assert np.array_equal(arr[name], value), name
+    assert arr["site_channels"].dtype == np.int32 and arr["site_channels"].size > 1000
+
+
 def test_same_input_gives_byte_identical_files(tmp_path):
     for suffix in ("json", "npz"):
         a, b = tmp_path / f"a.{suffix}", tmp_path / f"b.{suffix}"

@@ -30,11 +30,7 @@ def partition_arrays(part, materials=None) -> dict:
     for name in ARRAYS:
         out[name] = getattr(part, name)
     out["triangle_neighbors"] = part.triangle_neighbors
-    for name, value in out.items():
-        # indices as int32, as scipy.spatial's: the partition's size limit (MAX_SITES sites, so at
-        # most 3 of them channels and 6 of them channel ends) keeps every index below 2^31
-        if value.dtype.kind == "i":
-            out[name] = value.astype(np.int32)
+
     out["certificate"] = np.array(json.dumps(part.certificate, sort_keys=True))
     return out
 
@@ -61,12 +57,25 @@ def partition_document(part, materials=None) -> dict:
 
 
 def _write_npz(f, arrays: dict) -> None:
-    """An uncompressed .npz, deterministic (fixed member dates), streamed to the file ``f``."""
+    """An uncompressed .npz, deterministic (fixed member dates), streamed to the file ``f``.
+
+    Integer arrays are written as int32, as scipy.spatial's indices: the partition's size
+    limit (MAX_SITES sites, so at most 3 of them channels and 6 of them channel ends) keeps
+    every index below 2^31. They are converted in slices, with no whole copy."""
     with zipfile.ZipFile(f, "w", zipfile.ZIP_STORED, allowZip64=True) as zf:
         for name, value in arrays.items():
+            value = np.asanyarray(value)
             info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
             with zf.open(info, "w", force_zip64=True) as member:
-                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
+                if value.dtype.kind != "i":
+                    np.lib.format.write_array(member, value, allow_pickle=False)
+                    continue
+                header = {"descr": np.lib.format.dtype_to_descr(np.dtype(np.int32)), "fortran_order": False,
+                          "shape": value.shape}
+                np.lib.format.write_array_header_1_0(member, header)
+                flat = np.ascontiguousarray(value).reshape(-1)
+                for start in range(0, len(flat), 1 << 22):
+                    member.write(flat[start:start + (1 << 22)].astype(np.int32).tobytes())
 
 
 def write_partition(part, path: str, fmt: str | None = None, materials=None) -> None:
