@@ -1209,3 +1209,34 @@ def test_empty_circle_check_grid_and_kd_paths_against_brute_force(layout):
         assert worst == pytest.approx(brute, rel=1e-12, abs=1e-12)
         assert np.isclose(_kd_worst(s, v, t, r.max()), brute, rtol=1e-12, atol=1e-12)
     assert paths == {True, False}  # both paths are taken
+
+
+@pytest.mark.parametrize("layout", ["uniform", "clustered", "exact lattice", "collinear"])
+def test_nearest_discs_from_the_grid_against_brute_force(layout):
+    """The walks' k nearest discs (bucket grid, KD-tree where a 5 x 5 block cannot show
+    them) are the brute-force nearest: the same distances (ties at the k-th either way)."""
+    from gdmesh.geometry.sites import Sites
+    from gdmesh.partition.build import _grid_nearest, _Neighbours
+
+    rng = np.random.default_rng(2)
+    if layout == "exact lattice":
+        g = np.arange(40.0)
+        c = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)  # every k-th distance is a tie
+    else:
+        c = rng.random((1600, 2)) * 40
+        if layout == "clustered":
+            c[:1500] = 20 + rng.random((1500, 2))
+        if layout == "collinear":
+            c[:, 1] = 7.0
+    near = _Neighbours(Sites.build(c, np.full(len(c), 0.01), None))
+    d_all = np.linalg.norm(c[:, None] - c[None], axis=2)
+    np.fill_diagonal(d_all, np.inf)
+    for k in (1, 10, 32):
+        discs = np.arange(len(c))
+        idx, dist = near.nearest(discs, k)
+        brute = np.sort(d_all, axis=1)[:, :k]
+        assert np.allclose(np.sort(d_all[discs[:, None], idx], axis=1), brute, rtol=0, atol=1e-12)
+        assert np.allclose(dist, brute[:, -1], rtol=0, atol=1e-12)
+        assert all(len(set(row)) == k for row in idx.tolist())
+    ok = _grid_nearest(near.sites.centres, discs, 10, *near.grid)[2]
+    assert ok.any() and (layout == "clustered") <= (~ok).any()  # the grid answers; the KD-tree too where needed

@@ -23,6 +23,7 @@ from numba import njit
 from scipy.spatial import cKDTree
 
 from gdmesh.errors import CertificateError, InputError
+from gdmesh.geometry.grid import bucket_grid
 from gdmesh.geometry.hull import disc_hull
 from gdmesh.geometry.sites import Sites, spatial_order
 from gdmesh.partition.assemble import (MAX_SITES, assemble_channels, assemble_triangles, canonical_triples, close_clusters,
@@ -163,7 +164,84 @@ def _hull_neighbours(hull, n):
     return out
 
 
-def _candidates(tree, sites, discs, k, extra):
+class _Neighbours:
+    """Nearest-disc queries: a bucket grid answers the k nearest where a 5 x 5 block of
+    cells holds them (a jittered lattice: nearly everywhere), a KD-tree (built on first
+    use) the rest and every ball query."""
+
+    def __init__(self, sites):
+        self.sites = sites
+        self.grid = bucket_grid(sites.centres)
+        self._tree = None
+
+    @property
+    def tree(self) -> cKDTree:
+        if self._tree is None:
+            self._tree = cKDTree(self.sites.centres)
+        return self._tree
+
+    def nearest(self, discs, k):
+        """The k nearest other discs of each disc (by centre), and the distance of the k-th."""
+        idx, dist, ok = _grid_nearest(self.sites.centres, discs, k, *self.grid)
+        rest = np.flatnonzero(~ok)
+        if len(rest):
+            d, i = self.tree.query(self.sites.centres[discs[rest]], k + 1, workers=-1)
+            idx[rest], dist[rest] = i[:, 1:], d[:, -1]
+        return idx, dist
+
+
+@njit(cache=True, nogil=True)
+def _grid_nearest(centres, discs, k, x0, y0, h, nx, ny, start, items, prefix):
+    """The k nearest (by centre; ties either way) from the 5 x 5 cells around each disc,
+    where the k-th is nearer than every cell outside them (``ok``)."""
+    m = len(discs)
+    idx = np.empty((m, k), np.int64)
+    dist = np.empty(m)
+    ok = np.zeros(m, np.bool_)
+    best_d = np.empty(k)
+    best_i = np.empty(k, np.int64)
+    for r in range(m):
+        i = discs[r]
+        x, y = centres[i, 0], centres[i, 1]
+        ix, iy = min(int((x - x0) / h), nx - 1), min(int((y - y0) / h), ny - 1)
+        ix0, ix1, iy0, iy1 = max(ix - 2, 0), min(ix + 2, nx - 1), max(iy - 2, 0), min(iy + 2, ny - 1)
+        found = 0
+        for cy in range(iy0, iy1 + 1):
+            for c in range(cy * nx + ix0, cy * nx + ix1 + 1):
+                for q in range(start[c], start[c + 1]):
+                    j = items[q]
+                    if j == i:
+                        continue
+                    dx, dy = x - centres[j, 0], y - centres[j, 1]
+                    d = np.sqrt(dx * dx + dy * dy)
+                    if found == k and d >= best_d[k - 1]:
+                        continue
+                    p = min(found, k - 1)  # insertion into the sorted best k
+                    while p > 0 and best_d[p - 1] > d:
+                        best_d[p], best_i[p] = best_d[p - 1], best_i[p - 1]
+                        p -= 1
+                    best_d[p], best_i[p] = d, j
+                    found = min(found + 1, k)
+        if found < k:
+            continue
+        # every disc outside the block is at least this far (the grid's own edges have nothing beyond)
+        edge = np.inf
+        if ix0 > 0:
+            edge = min(edge, x - (x0 + ix0 * h))
+        if ix1 < nx - 1:
+            edge = min(edge, x0 + (ix1 + 1) * h - x)
+        if iy0 > 0:
+            edge = min(edge, y - (y0 + iy0 * h))
+        if iy1 < ny - 1:
+            edge = min(edge, y0 + (iy1 + 1) * h - y)
+        if best_d[k - 1] < edge * (1 - 1e-9):
+            ok[r] = True
+            idx[r] = best_i
+            dist[r] = best_d[k - 1]
+    return idx, dist, ok
+
+
+def _candidates(near, sites, discs, k, extra):
     """The k nearest discs of each of ``discs`` (by centre), plus the extra columns
     (``extra[discs]``; in box mode the box sides that can matter).
 
@@ -173,9 +251,8 @@ def _candidates(tree, sites, discs, k, extra):
     n = sites.n_discs
     k = min(k, n - 1)
     if k > 0:
-        dist, idx = tree.query(sites.centres[discs], k + 1, workers=-1)
-        cand = idx[:, 1:]
-        bound = dist[:, -1] - sites.radii[discs] - sites.radii.max()
+        cand, dist = near.nearest(discs, k)
+        bound = dist - sites.radii[discs] - sites.radii.max()
         if k == n - 1:
             bound = np.full(len(discs), np.inf)
     else:
@@ -271,7 +348,7 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
     twice the reach of cells whose vertices are 1e4 spacings out is every disc;
     the circles of those vertices meet the data in a thin strip only."""
     n = sites.n_discs
-    tree = cKDTree(sites.centres)
+    near = _Neighbours(sites)
     if hull is None:
         extra = np.tile(n + np.arange(4), (n, 1))  # the box sides
     else:
@@ -291,10 +368,10 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
         round_ += 1
         tier = rounds[round_]
         if tier is None:
-            groups, bound = _ball_groups(tree, sites, todo, reach_all[todo], extra), np.full(len(todo), np.inf)
+            groups, bound = _ball_groups(near.tree, sites, todo, reach_all[todo], extra), np.full(len(todo), np.inf)
             groups = _envelope_conflicts(sites, events, todo, groups, extra)
         else:
-            cand, bound = _candidates(tree, sites, todo, tier, extra)
+            cand, bound = _candidates(near, sites, todo, tier, extra)
             groups = [(np.arange(len(todo)), cand)]
         parts = []
         for rows, cand in groups:
@@ -319,7 +396,7 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
         unsure = bound < 2 * reach * (1 + 1e-9) + 1e-12 * sites.scale
         if fast and tier is not None and round_ >= len(tiers) - 1 and unsure.any():
             # (hull cells too: their far vertices are where the walks disagree most)
-            found = _circle_violators(tree, sites, new, todo[unsure])
+            found = _circle_violators(near.tree, sites, new, todo[unsure])
             for d, vs in found.items():
                 violators.setdefault(d, set()).update(vs)
             unsure[unsure] = np.isin(todo[unsure], list(found))  # no site reaches in: taken as complete
