@@ -391,72 +391,57 @@ def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode
             elif not to_inf:  # no event at all: the candidates cannot close the cell
                 failed[r] = True
                 done = True
-            if go_fr:
-                s_end = s + d_end
-                first = np.inf
-                for k in range(kw):
-                    if np.isfinite(A[k]):
-                        phi_k, w_k = _positive_arc(A[k], Bx[k], By[k])
-                        pseudo[k] = _ahead1(phi_k - w_k, s_end)  # (reused: d_start)
-                    else:
-                        pseudo[k] = np.inf
-                    first = min(first, pseudo[k])
-                s_b = s_end + max(first, 0.0)
-                sb_s, sb_c = math.sin(s_b), math.cos(s_b)
-                back = 0
-                best = -np.inf
-                for k in range(kw):
-                    val = Bx[k] * -sb_s + By[k] * sb_c if pseudo[k] <= first + TIE_TOL else -np.inf
-                    if val > best:
-                        best = val
-                        back = k
+            if go_fr or go_hs:
                 j = cand[r, sl]
-                d_back = pseudo[back]
-                if acc + d_end <= TWO_PI:
-                    h_sites[nh, 0] = i
-                    h_sites[nh, 1] = j
-                    h_angle[nh] = s_end
-                    h_kind[nh] = 1
-                    nh += 1
-                if acc + d_end + d_back <= TWO_PI:
-                    h_sites[nh, 0] = i
-                    h_sites[nh, 1] = cand[r, back]
-                    h_angle[nh] = s_end + d_back
-                    h_kind[nh] = -1
-                    nh += 1
-                acc += d_end + d_back
-                slot = back
-                angle = s_end + d_back
-                if acc > TWO_PI:
-                    done = True
-            if go_hs:
-                q = sec_q[r, k_sec]
-                q_slot = -1
-                for k in range(kw):
-                    if cand[r, k] == q:
-                        q_slot = k
-                        break
-                if q_slot < 0:  # (hull neighbours are candidates: not expected)
-                    failed[r] = True
-                    done = True
+                if go_fr:
+                    # bounded per the hull: the edge with j leaves where j's positive arc ends; ties
+                    # (discs on one tangent line) come back in the order they rise, fastest first
+                    d_leave = d_end
+                    s_end = s + d_end
+                    first = np.inf
+                    for k in range(kw):
+                        if np.isfinite(A[k]):
+                            phi_k, w_k = _positive_arc(A[k], Bx[k], By[k])
+                            pseudo[k] = _ahead1(phi_k - w_k, s_end)  # (reused: d_start)
+                        else:
+                            pseudo[k] = np.inf
+                        first = min(first, pseudo[k])
+                    s_b = s_end + max(first, 0.0)
+                    sb_s, sb_c = math.sin(s_b), math.cos(s_b)
                     q_slot = 0
-                last_sec = k_sec
-                j = cand[r, sl]
-                s_end = s + d_sec
-                d_back = sec_e[r, k_sec] - sec_s[r, k_sec]
-                if acc + d_sec <= TWO_PI:
-                    h_sites[nh, 0] = i
-                    h_sites[nh, 1] = j
-                    h_angle[nh] = s_end
-                    h_kind[nh] = 1
+                    best = -np.inf
+                    for k in range(kw):
+                        val = Bx[k] * -sb_s + By[k] * sb_c if pseudo[k] <= first + TIE_TOL else -np.inf
+                        if val > best:
+                            best = val
+                            q_slot = k
+                    q = cand[r, q_slot]
+                    d_back = pseudo[q_slot]
+                else:
+                    # the sector's start and end: the edge with the sector's next disc comes back
+                    q = sec_q[r, k_sec]
+                    q_slot = -1
+                    for k in range(kw):
+                        if cand[r, k] == q:
+                            q_slot = k
+                            break
+                    if q_slot < 0:  # (hull neighbours are candidates: not expected)
+                        failed[r] = True
+                        done = True
+                        q_slot = 0
+                    last_sec = k_sec
+                    d_leave = d_sec
+                    s_end = s + d_sec
+                    d_back = sec_e[r, k_sec] - sec_s[r, k_sec]
+                # the edge (i, j) leaves to infinity at s_end, (i, q) comes back d_back later;
+                # events past the full turn are dropped
+                if acc + d_leave <= TWO_PI:
+                    h_sites[nh, 0], h_sites[nh, 1], h_angle[nh], h_kind[nh] = i, j, s_end, 1
                     nh += 1
-                if acc + d_sec + d_back <= TWO_PI:
-                    h_sites[nh, 0] = i
-                    h_sites[nh, 1] = q
-                    h_angle[nh] = s_end + d_back
-                    h_kind[nh] = -1
+                if acc + d_leave + d_back <= TWO_PI:
+                    h_sites[nh, 0], h_sites[nh, 1], h_angle[nh], h_kind[nh] = i, q, s_end + d_back, -1
                     nh += 1
-                acc += d_sec + d_back
+                acc += d_leave + d_back
                 slot = q_slot
                 angle = s_end + d_back
                 if acc > TWO_PI:
