@@ -28,6 +28,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from gdmesh.geometry.sites import Sites
 
@@ -55,11 +56,7 @@ class Partition:
     def triangle_neighbors(self) -> np.ndarray:
         """(T, 3): the triangle across side k (through its channel), -1 at a hull
         or corner end (the scipy.spatial.Delaunay convention)."""
-        ch = self.triangle_channels
-        ends = self.channel_triangles[np.maximum(ch, 0)]
-        me = np.arange(len(ch))[:, None]
-        other = np.where(ends[..., 0] == me, ends[..., 1], ends[..., 0])
-        return np.where(ch >= 0, other, -1)
+        return _neighbors(self.triangle_channels, self.channel_triangles)
 
     @property
     def n_sites(self) -> int:
@@ -72,3 +69,15 @@ class Partition:
     @property
     def n_channels(self) -> int:
         return len(self.channel_sites)
+
+
+@njit(cache=True, nogil=True)
+def _neighbors(triangle_channels, channel_triangles):
+    out = np.full(triangle_channels.shape, -1, np.int64)
+    for t in range(len(triangle_channels)):
+        for k in range(3):
+            c = triangle_channels[t, k]
+            if c >= 0:
+                a, b = channel_triangles[c, 0], channel_triangles[c, 1]
+                out[t, k] = b if a == t else a
+    return out
