@@ -7,3 +7,7 @@ try:
     __version__ = version("gdmesh")
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.0.0"
+
+from gdmesh._kernel_cache import refresh_kernel_cache  # noqa: E402
+
+refresh_kernel_cache()

@@ -1199,16 +1199,16 @@ def test_empty_circle_check_grid_and_kd_paths_against_brute_force(layout):
         # circles that only the largest disc reaches into, by 1e-6, from as far as its radius allows
         (c[big] + (t_big + r[big] - 1e-6)[:, None] * u, t_big),
     ]
-    paths = set()
+    kd = grid = False
     for v, t in groups:
         brute = np.max(t - (np.linalg.norm(c[None] - v[:, None], axis=2) - r[None]).min(axis=1))
         worst, rest = _grid_worst(s.centres, s.radii, v, t, r.max(), *bucket_grid(s.centres), GRID_LIMIT)
-        paths |= {len(rest) > 0, len(rest) < len(t)}
+        kd, grid = kd or len(rest) > 0, grid or len(rest) < len(t)
         if len(rest):
             worst = max(worst, _kd_worst(s, v[rest], t[rest], r.max()))
         assert worst == pytest.approx(brute, rel=1e-12, abs=1e-12)
         assert np.isclose(_kd_worst(s, v, t, r.max()), brute, rtol=1e-12, atol=1e-12)
-    assert paths == {True, False}  # both paths are taken
+    assert grid and (kd or layout == "one disc")  # both paths are taken (one disc: never full)
 
 
 @pytest.mark.parametrize("layout", ["uniform", "clustered", "exact lattice", "collinear"])
@@ -1232,11 +1232,17 @@ def test_nearest_discs_from_the_grid_against_brute_force(layout):
     d_all = np.linalg.norm(c[:, None] - c[None], axis=2)
     np.fill_diagonal(d_all, np.inf)
     for k in (1, 10, 32):
-        discs = np.arange(len(c))
+        discs = rng.permutation(len(c))[: len(c) // 2] if k == 10 else np.arange(len(c))  # a subset too
         idx, dist = near.nearest(discs, k)
-        brute = np.sort(d_all, axis=1)[:, :k]
+        brute = np.sort(d_all[discs], axis=1)[:, :k]
         assert np.allclose(np.sort(d_all[discs[:, None], idx], axis=1), brute, rtol=0, atol=1e-12)
         assert np.allclose(dist, brute[:, -1], rtol=0, atol=1e-12)
         assert all(len(set(row)) == k for row in idx.tolist())
-    ok = _grid_nearest(near.sites.centres, discs, 10, *near.grid)[2]
+    ok = _grid_nearest(near.sites.centres, np.arange(len(c)), 10, *near.grid)[2]
     assert ok.any() and (layout == "clustered") <= (~ok).any()  # the grid answers; the KD-tree too where needed
+
+
+def test_unchecked_partition_has_an_empty_certificate():
+    """check=False builds without the certificate: an empty one, never null in the files."""
+    part = build_partition(np.array([[0.0, 0.0], [3.0, 0.0], [1.0, 2.0]]), np.full(3, 0.5), check=False)
+    assert part.certificate == {} and part.n_triangles == 1

@@ -512,16 +512,22 @@ def test_close_pairs_grid_path_equals_the_kd_trees(layout, monkeypatch):
         r = np.exp(rng.uniform(np.log(0.01), np.log(3), n))
     if layout == "collinear":
         c[:, 1] = 1.0
+        r = rng.uniform(0.001, 0.003, n)  # below the cell size (100 / n): the grid answers
     g = validate_module.bucket_grid(c)
     full = np.count_nonzero(validate_module._window_counts(c, r + r.max() + 0.05, *g[:5], g[7]) > 64)
-    assert (0 < full <= n // 100) == (layout == "a dense cluster")
+    # the path each layout takes: the grid, the grid and the KD-trees, or the KD-trees alone
+    expect = {"uniform": full == 0, "collinear": full == 0, "a dense cluster": 0 < full <= n // 100,
+              "wide radii": full > n // 100}
+    assert expect[layout]
     for max_gap in (1e-9, 0.05, -0.02):
         grid = close_pairs(c, r, max_gap)
         monkeypatch.setattr(validate_module, "GRID_LIMIT", -1)  # every square is full: KD-trees only
         kd = close_pairs(c, r, max_gap)
         monkeypatch.undo()
-        assert len(grid[0]) > 0
+        assert len(grid[0]) > 0 or max_gap < 0
         assert np.array_equal(grid[0], kd[0]) and np.array_equal(grid[1], kd[1])
+    # an infinite gap: every pair (a square that is not finite is not answered from the grid)
+    assert len(close_pairs(c[:50], r[:50], np.inf)[0]) == 50 * 49 // 2
     # and against brute force on the first 600
     m = 600
     d = np.linalg.norm(c[:m, None] - c[None, :m], axis=2) - r[:m, None] - r[None, :m]

@@ -57,7 +57,9 @@ def _keep_freed_memory():
     rest of this process. Large arrays are otherwise mapped and unmapped one by one, and
     on a virtual machine that hands idle pages back to its host every fresh page is a
     host fault: at 10^6 discs the partition took 11.2 s instead of 12.9 s this way,
-    at the same peak memory. Elsewhere than glibc this does nothing."""
+    at the same peak memory. Elsewhere than Linux this does nothing."""
+    if not sys.platform.startswith("linux"):
+        return
     try:
         import ctypes
 

@@ -55,8 +55,8 @@ def close_pairs(centres: np.ndarray, radii: np.ndarray, max_gap: float):
     reach = radii + radii.max() + max_gap
     grid = bucket_grid(centres)
     counts = _window_counts(centres, reach, *grid[:5], grid[7])
-    if np.count_nonzero(counts > GRID_LIMIT) <= n // 100:
-        few = counts <= GRID_LIMIT
+    few = (counts >= 0) & (counts <= GRID_LIMIT)  # (-1: a square that is not finite)
+    if np.count_nonzero(~few) <= n // 100:
         pairs, gaps = _grid_pairs(centres, radii, reach, few, max_gap, *grid)
         rest = np.flatnonzero(~few)
         if len(rest):

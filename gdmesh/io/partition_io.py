@@ -75,7 +75,10 @@ def _write_npz(f, arrays: dict) -> None:
                 np.lib.format.write_array_header_1_0(member, header)
                 flat = np.ascontiguousarray(value).reshape(-1)
                 for start in range(0, len(flat), 1 << 22):
-                    member.write(flat[start:start + (1 << 22)].astype(np.int32).tobytes())
+                    part = flat[start:start + (1 << 22)]
+                    if len(part) and not (-2**31 <= part.min() and part.max() < 2**31):
+                        raise ValueError(f"{name}: an index does not fit in int32")
+                    member.write(part.astype(np.int32).tobytes())
 
 
 def write_partition(part, path: str, fmt: str | None = None, materials=None) -> None:

@@ -285,10 +285,18 @@ def assemble_triangles(sites, res, label) -> dict:
 
 # ---------------------------------------------------------------- channels
 
+@njit(cache=True, nogil=True, inline="always")
 def _preferred(a, b, n, label):
     """The channel is kept from site a if a is its first site: discs before sides, then smaller input index."""
-    a_disc, b_disc = a < n, b < n
-    return (a_disc & ~b_disc) | ((a_disc == b_disc) & (label[a] < label[b]))
+    return (a < n and b >= n) or ((a < n) == (b < n) and label[a] < label[b])
+
+
+@njit(cache=True, nogil=True)
+def _preferred_rows(a, b, n, label):
+    out = np.empty(len(a), np.bool_)
+    for r in range(len(a)):
+        out[r] = _preferred(a[r], b[r], n, label)
+    return out
 
 
 @njit(cache=True, nogil=True)
@@ -330,7 +338,7 @@ def _finite_channels(ts, order, succ, joined, param_s, touch, n, label, extra):
         if joined[p]:
             f = order[p]
             a, b = ts[f // 3, f % 3], ts[f // 3, (f % 3 + 2) % 3]
-            if (a < n and b >= n) or ((a < n) == (b < n) and label[a] < label[b]):
+            if _preferred(a, b, n, label):
                 keep[p] = True
                 count += 1
     rows = count + extra
@@ -416,7 +424,7 @@ def assemble_channels(sites, tri, hull, events, label) -> dict:
     rows = [(a, e, f // 3, np.full(len(o), -1), alpha_o, beta_o),
             (a, p_, np.full(len(o), -1), fs // 3, alpha_i, beta_i)]  # (a, b, t0, t1, alpha, beta)
     ca, cb, c0, c1, al, be = (np.concatenate(x) for x in zip(*rows))
-    mine = _preferred(ca, cb, n, label)
+    mine = _preferred_rows(ca, cb, n, label)
     agree = _twins_agree(order, succ, joined)
     ca, cb, c0, c1, al, be = ca[mine], cb[mine], c0[mine], c1[mine], al[mine], be[mine]
     # channels with no triangle at all: both ends on the hull (collinear discs, N = 2)

@@ -72,7 +72,7 @@ def _build(centres, radii, box, check, fast) -> Partition:
     consistent = ch.pop("consistent")
     part = Partition(sites=sites, **tri, **ch, site_channels_indptr=None, site_channels=None)  # _relabel's
     del tri, ch
-    certificate = None
+    certificate = {}
     if check:
         # before the relabelling, which frees the partition's arrays as it goes (peak memory:
         # a fresh page costs this machine more than the sort that fills it)
@@ -181,7 +181,8 @@ class _Neighbours:
         return self._tree
 
     def nearest(self, discs, k):
-        """The k nearest other discs of each disc (by centre), and the distance of the k-th."""
+        """The k nearest other discs of each disc (by centre), and the distance of the k-th (k >= 1)."""
+        assert k >= 1
         idx, dist, ok = _grid_nearest(self.sites.centres, discs, k, *self.grid)
         rest = np.flatnonzero(~ok)
         if len(rest):

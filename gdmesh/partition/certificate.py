@@ -1,7 +1,8 @@
 """The certificate every partition carries: checked, not assumed.
 
 - empty circles: no site is closer to a triangle's centre than its radius
-  (KD-tree over the discs, the box sides directly), to a relative tolerance;
+  (a bucket grid over the discs, a KD-tree for circles whose search square
+  holds many; the box sides directly), to a relative tolerance;
 - Euler: V - E + T = 1 and 3T + h = 2E (h = open channel ends: hull or corner);
 - area: discs + triangles + channels (exact boundary integrals of their
   curved sides) add up to the domain's area, to round-off;
@@ -166,7 +167,7 @@ def certify(part, hull, consistent: bool) -> dict:
         failures.append(f"Euler: V - E + T = {V - E + T}, expected 1")
     if 3 * T + h != 2 * E:
         failures.append(f"Euler: 3T + h = {3 * T + h} but 2E = {2 * E}")
-    with ThreadPoolExecutor(1) as pool:  # independent checks; the KD queries release the GIL
+    with ThreadPoolExecutor(1) as pool:  # independent checks; the compiled grid search releases the GIL
         job = pool.submit(worst_empty_violation, part)
         ch_area = channel_areas(part)
         worst = job.result()

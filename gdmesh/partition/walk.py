@@ -27,7 +27,7 @@ and by the hull: discs on one tangent line to the hull's tolerance (their
 tangent circle ~1e10 sizes away) are all on the side (no vertex), the others
 are not (a far vertex), never both.
 
-All discs walk in lockstep, vectorized; rows that are done drop out.
+Each cell is one compiled loop (numba); the cells run in chunks on every core.
 """
 
 from __future__ import annotations
@@ -187,6 +187,8 @@ def walk(sites, discs, candidates, hull_mode: bool, max_steps=None,
             parts = list(pool.map(job, starts))
     else:
         parts = [job(s) for s in starts]
+    if len(parts) == 1:  # (its arrays are slices of buffers sized by the step budget: not kept)
+        return WalkResult(*(np.array(getattr(parts[0], f)) for f in WalkResult.__dataclass_fields__))
     return WalkResult.concat(parts)
 
 
