@@ -1213,7 +1213,7 @@ def test_empty_circle_check_grid_and_kd_paths_against_brute_force(layout):
 
 @pytest.mark.parametrize("layout", ["uniform", "clustered", "exact lattice", "collinear"])
 def test_nearest_discs_from_the_grid_against_brute_force(layout):
-    """The walks' k nearest discs (bucket grid, KD-tree where a 5 x 5 block cannot show
+    """The walks' k nearest discs (bucket grid, KD-tree where a block of cells cannot show
     them) are the brute-force nearest: the same distances (ties at the k-th either way)."""
     from gdmesh.geometry.sites import Sites
     from gdmesh.partition.build import _grid_nearest, _Neighbours
@@ -1238,7 +1238,7 @@ def test_nearest_discs_from_the_grid_against_brute_force(layout):
         assert np.allclose(np.sort(d_all[discs[:, None], idx], axis=1), brute, rtol=0, atol=1e-12)
         assert np.allclose(dist, brute[:, -1], rtol=0, atol=1e-12)
         assert all(len(set(row)) == k for row in idx.tolist())
-    ok = _grid_nearest(near.sites.centres, np.arange(len(c)), 10, *near.grid)[2]
+    ok = _grid_nearest(near.sites.centres, np.arange(len(c)), 10, 2, *near.grid)[2]
     assert ok.any() and (layout == "clustered") <= (~ok).any()  # the grid answers; the KD-tree too where needed
 
 

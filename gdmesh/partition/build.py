@@ -165,9 +165,10 @@ def _hull_neighbours(hull, n):
 
 
 class _Neighbours:
-    """Nearest-disc queries: a bucket grid answers the k nearest where a 5 x 5 block of
-    cells holds them (a jittered lattice: nearly everywhere), a KD-tree (built on first
-    use) the rest and every ball query."""
+    """Nearest-disc queries: a bucket grid answers the k nearest where a block of cells
+    around the disc holds them (5 x 5 for k <= 12, about 2 (sqrt(k / pi) + 1) wide beyond:
+    on a jittered lattice nearly everywhere), a KD-tree (built on first use) the rest and
+    every ball query."""
 
     def __init__(self, sites):
         self.sites = sites
@@ -183,7 +184,8 @@ class _Neighbours:
     def nearest(self, discs, k):
         """The k nearest other discs of each disc (by centre), and the distance of the k-th (k >= 1)."""
         assert k >= 1
-        idx, dist, ok = _grid_nearest(self.sites.centres, discs, k, *self.grid)
+        ring = 2 if k <= 12 else int(np.ceil(np.sqrt(k / np.pi))) + 1
+        idx, dist, ok = _grid_nearest(self.sites.centres, discs, k, ring, *self.grid)
         rest = np.flatnonzero(~ok)
         if len(rest):
             d, i = self.tree.query(self.sites.centres[discs[rest]], k + 1, workers=-1)
@@ -192,9 +194,9 @@ class _Neighbours:
 
 
 @njit(cache=True, nogil=True)
-def _grid_nearest(centres, discs, k, x0, y0, h, nx, ny, start, items, prefix):
-    """The k nearest (by centre; ties either way) from the 5 x 5 cells around each disc,
-    where the k-th is nearer than every cell outside them (``ok``)."""
+def _grid_nearest(centres, discs, k, ring, x0, y0, h, nx, ny, start, items, prefix):
+    """The k nearest (by centre; ties either way) from the cells up to ``ring`` away from
+    each disc's, where the k-th is nearer than every cell outside them (``ok``)."""
     m = len(discs)
     idx = np.empty((m, k), np.int64)
     dist = np.empty(m)
@@ -205,7 +207,7 @@ def _grid_nearest(centres, discs, k, x0, y0, h, nx, ny, start, items, prefix):
         i = discs[r]
         x, y = centres[i, 0], centres[i, 1]
         ix, iy = min(int((x - x0) / h), nx - 1), min(int((y - y0) / h), ny - 1)
-        ix0, ix1, iy0, iy1 = max(ix - 2, 0), min(ix + 2, nx - 1), max(iy - 2, 0), min(iy + 2, ny - 1)
+        ix0, ix1, iy0, iy1 = max(ix - ring, 0), min(ix + ring, nx - 1), max(iy - ring, 0), min(iy + ring, ny - 1)
         found = 0
         for cy in range(iy0, iy1 + 1):
             for c in range(cy * nx + ix0, cy * nx + ix1 + 1):
