@@ -1202,7 +1202,7 @@ def test_empty_circle_check_grid_and_kd_paths_against_brute_force(layout):
     kd = grid = False
     for v, t in groups:
         brute = np.max(t - (np.linalg.norm(c[None] - v[:, None], axis=2) - r[None]).min(axis=1))
-        worst, rest = _grid_worst(s.centres, s.radii, v, t, r.max(), *bucket_grid(s.centres), GRID_LIMIT)
+        worst, rest = _grid_worst(s.centres, s.radii, v, t, r.max(), bucket_grid(s.centres), GRID_LIMIT)
         kd, grid = kd or len(rest) > 0, grid or len(rest) < len(t)
         if len(rest):
             worst = max(worst, _kd_worst(s, v[rest], t[rest], r.max()))
@@ -1238,7 +1238,7 @@ def test_nearest_discs_from_the_grid_against_brute_force(layout):
         assert np.allclose(np.sort(d_all[discs[:, None], idx], axis=1), brute, rtol=0, atol=1e-12)
         assert np.allclose(dist, brute[:, -1], rtol=0, atol=1e-12)
         assert all(len(set(row)) == k for row in idx.tolist())
-    ok = _grid_nearest(near.sites.centres, np.arange(len(c)), 10, 2, *near.grid)[2]
+    ok = _grid_nearest(near.sites.centres, np.arange(len(c)), 10, 2, near.grid)[2]
     assert ok.any() and (layout == "clustered") <= (~ok).any()  # the grid answers; the KD-tree too where needed
 
 

@@ -514,7 +514,7 @@ def test_close_pairs_grid_path_equals_the_kd_trees(layout, monkeypatch):
         c[:, 1] = 1.0
         r = rng.uniform(0.001, 0.003, n)  # below the cell size (100 / n): the grid answers
     g = validate_module.bucket_grid(c)
-    full = np.count_nonzero(validate_module._window_counts(c, r + r.max() + 0.05, *g[:5], g[7]) > 64)
+    full = np.count_nonzero(validate_module._window_counts(c, r + r.max() + 0.05, g) > 64)
     # the path each layout takes: the grid, the grid and the KD-trees, or the KD-trees alone
     expect = {"uniform": full == 0, "collinear": full == 0, "a dense cluster": 0 < full <= n // 100,
               "wide radii": full > n // 100}

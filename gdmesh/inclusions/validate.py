@@ -54,16 +54,15 @@ def close_pairs(centres: np.ndarray, radii: np.ndarray, max_gap: float):
     # not (radii spread widely, clusters), the radius-bucketed KD-trees answer all
     reach = radii + radii.max() + max_gap
     grid = bucket_grid(centres)
-    counts = _window_counts(centres, reach, *grid[:5], grid[7])
+    counts = _window_counts(centres, reach, grid)
     few = (counts >= 0) & (counts <= GRID_LIMIT)  # (-1: a square that is not finite)
     if np.count_nonzero(~few) <= n // 100:
-        pairs, gaps = _grid_pairs(centres, radii, reach, few, max_gap, *grid)
+        pairs, gaps = _grid_pairs(centres, radii, reach, few, max_gap, grid)
         rest = np.flatnonzero(~few)
         if len(rest):
-            tree = cKDTree(centres)
-            near = tree.query_ball_point(centres[rest], reach[rest])
-            other = np.array([(i, j) for i, js in zip(rest.tolist(), near) for j in js if j != i], np.int64)
-            other = np.sort(other.reshape(-1, 2), axis=1)
+            near = cKDTree(centres).query_ball_point(centres[rest], reach[rest])
+            other = np.stack([np.repeat(rest, [len(x) for x in near]), np.concatenate(near).astype(np.int64)], 1)
+            other = np.sort(other[other[:, 0] != other[:, 1]], axis=1)
             g = np.linalg.norm(centres[other[:, 0]] - centres[other[:, 1]], axis=1) - radii[other].sum(axis=1)
             pairs, gaps = np.concatenate([pairs, other[g <= max_gap]]), np.concatenate([gaps, g[g <= max_gap]])
             pairs, first = np.unique(pairs, axis=0, return_index=True)
@@ -99,15 +98,15 @@ GRID_LIMIT = 64  # discs in a search square beyond which a disc is not answered 
 
 
 @njit(cache=True, nogil=True)
-def _window_counts(centres, reach, x0, y0, h, nx, ny, prefix):
+def _window_counts(centres, reach, grid):
     counts = np.empty(len(centres), np.int64)
     for i in range(len(centres)):
-        counts[i] = window(centres[i, 0], centres[i, 1], reach[i], x0, y0, h, nx, ny, prefix)[4]
+        counts[i] = window(centres[i, 0], centres[i, 1], reach[i], grid)[4]
     return counts
 
 
 @njit(cache=True, nogil=True)
-def _grid_pairs(centres, radii, reach, few, max_gap, x0, y0, h, nx, ny, start, items, prefix):
+def _grid_pairs(centres, radii, reach, few, max_gap, grid):
     """The pairs i < j with gap <= max_gap, from the discs i marked ``few`` (counted, then filled)."""
     total = 0
     for fill in (False, True):
@@ -117,11 +116,10 @@ def _grid_pairs(centres, radii, reach, few, max_gap, x0, y0, h, nx, ny, start, i
         for i in range(len(centres)):
             if not few[i]:
                 continue
-            ix0, ix1, iy0, iy1, _ = window(centres[i, 0], centres[i, 1], reach[i], x0, y0, h, nx, ny, prefix)
+            ix0, ix1, iy0, iy1, _ = window(centres[i, 0], centres[i, 1], reach[i], grid)
             for iy in range(iy0, iy1 + 1):
-                for c in range(iy * nx + ix0, iy * nx + ix1 + 1):
-                    for q in range(start[c], start[c + 1]):
-                        j = items[q]
+                for c in range(iy * grid.nx + ix0, iy * grid.nx + ix1 + 1):
+                    for j in grid.items[grid.start[c]:grid.start[c + 1]]:
                         if j <= i:
                             continue
                         dx, dy = centres[i, 0] - centres[j, 0], centres[i, 1] - centres[j, 1]

@@ -11,6 +11,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from gdmesh.geometry.bisector import channel_points
+from gdmesh.geometry.grid import counting_index
 from gdmesh.partition.walk import TWO_PI, positive_arc, sinusoids
 
 # Vertices closer than MERGE_RTOL times the coordinates' magnitude are one
@@ -116,23 +117,7 @@ def group_sort(group, key):
 def site_index(sites_flat, v):
     """CSR of the positions of each site 0..v-1 in ``sites_flat``: (indptr, positions),
     positions in increasing order (a stable counting sort)."""
-    return _counting_index(np.asarray(sites_flat, np.int64), v)
-
-
-@njit(cache=True, nogil=True)
-def _counting_index(sites_flat, v):
-    indptr = np.zeros(v + 1, np.int64)
-    for x in sites_flat:
-        indptr[x + 1] += 1
-    for k in range(v):
-        indptr[k + 1] += indptr[k]
-    fill = indptr[:-1].copy()
-    at = np.empty(len(sites_flat), np.int64)
-    for pos in range(len(sites_flat)):
-        x = sites_flat[pos]
-        at[fill[x]] = pos
-        fill[x] += 1
-    return indptr, at
+    return counting_index(np.asarray(sites_flat, np.int64), v)
 
 
 def _corner_after(f):

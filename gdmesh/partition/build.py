@@ -23,7 +23,7 @@ from numba import njit
 from scipy.spatial import cKDTree
 
 from gdmesh.errors import CertificateError, InputError
-from gdmesh.geometry.grid import bucket_grid
+from gdmesh.geometry.grid import bucket_grid, cell_of
 from gdmesh.geometry.hull import disc_hull
 from gdmesh.geometry.sites import Sites, spatial_order
 from gdmesh.partition.assemble import (MAX_SITES, assemble_channels, assemble_triangles, canonical_triples, close_clusters,
@@ -185,7 +185,7 @@ class _Neighbours:
         """The k nearest other discs of each disc (by centre), and the distance of the k-th (k >= 1)."""
         assert k >= 1
         ring = 2 if k <= 12 else int(np.ceil(np.sqrt(k / np.pi))) + 1
-        idx, dist, ok = _grid_nearest(self.sites.centres, discs, k, ring, *self.grid)
+        idx, dist, ok = _grid_nearest(self.sites.centres, discs, k, ring, self.grid)
         rest = np.flatnonzero(~ok)
         if len(rest):
             d, i = self.tree.query(self.sites.centres[discs[rest]], k + 1, workers=-1)
@@ -194,7 +194,7 @@ class _Neighbours:
 
 
 @njit(cache=True, nogil=True)
-def _grid_nearest(centres, discs, k, ring, x0, y0, h, nx, ny, start, items, prefix):
+def _grid_nearest(centres, discs, k, ring, grid):
     """The k nearest (by centre; ties either way) from the cells up to ``ring`` away from
     each disc's, where the k-th is nearer than every cell outside them (``ok``)."""
     m = len(discs)
@@ -206,13 +206,13 @@ def _grid_nearest(centres, discs, k, ring, x0, y0, h, nx, ny, start, items, pref
     for r in range(m):
         i = discs[r]
         x, y = centres[i, 0], centres[i, 1]
-        ix, iy = min(int((x - x0) / h), nx - 1), min(int((y - y0) / h), ny - 1)
+        x0, y0, h, nx, ny = grid.x0, grid.y0, grid.h, grid.nx, grid.ny
+        ix, iy = cell_of(x, y, x0, y0, h, nx, ny)
         ix0, ix1, iy0, iy1 = max(ix - ring, 0), min(ix + ring, nx - 1), max(iy - ring, 0), min(iy + ring, ny - 1)
         found = 0
         for cy in range(iy0, iy1 + 1):
             for c in range(cy * nx + ix0, cy * nx + ix1 + 1):
-                for q in range(start[c], start[c + 1]):
-                    j = items[q]
+                for j in grid.items[grid.start[c]:grid.start[c + 1]]:
                     if j == i:
                         continue
                     dx, dy = x - centres[j, 0], y - centres[j, 1]

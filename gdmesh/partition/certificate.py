@@ -103,7 +103,7 @@ def worst_empty_violation(part) -> float:
         rmax = s.radii.max()
         # most circles are small: a bucket grid over the centres answers them; the few
         # whose search square holds many discs (far hull circles) go to a KD-tree
-        worst, rest = _grid_worst(s.centres, s.radii, v, t, rmax, *bucket_grid(s.centres), GRID_LIMIT)
+        worst, rest = _grid_worst(s.centres, s.radii, v, t, rmax, bucket_grid(s.centres), GRID_LIMIT)
         if len(rest):
             worst = max(worst, _kd_worst(s, v[rest], t[rest], rmax))
     if len(s.offsets):
@@ -132,22 +132,21 @@ GRID_LIMIT = 128  # discs in a circle's search square beyond which the KD-tree a
 
 
 @njit(cache=True, nogil=True)
-def _grid_worst(centres, radii, v, t, rmax, x0, y0, h, nx, ny, start, items, prefix, limit):
+def _grid_worst(centres, radii, v, t, rmax, grid, limit):
     """max over the circles of (t - the least gap of a disc to their centre), over those whose
     search square (every disc that can reach the circle: centre within t + rmax) holds at
     most ``limit`` discs; and the rows of the others."""
     worst = -np.inf
     rest = np.zeros(len(t), np.bool_)
     for p in range(len(t)):
-        ix0, ix1, iy0, iy1, count = window(v[p, 0], v[p, 1], t[p] + rmax, x0, y0, h, nx, ny, prefix)
+        ix0, ix1, iy0, iy1, count = window(v[p, 0], v[p, 1], t[p] + rmax, grid)
         if count < 0 or count > limit:
             rest[p] = True
             continue
         least = np.inf
         for iy in range(iy0, iy1 + 1):
-            for c in range(iy * nx + ix0, iy * nx + ix1 + 1):
-                for q in range(start[c], start[c + 1]):
-                    m = items[q]
+            for c in range(iy * grid.nx + ix0, iy * grid.nx + ix1 + 1):
+                for m in grid.items[grid.start[c]:grid.start[c + 1]]:
                     dx, dy = centres[m, 0] - v[p, 0], centres[m, 1] - v[p, 1]
                     least = min(least, np.sqrt(dx * dx + dy * dy) - radii[m])
         worst = max(worst, t[p] - least)
