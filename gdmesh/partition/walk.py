@@ -150,9 +150,23 @@ def _sinusoids(centres, radii, normals, offsets, n, i, k):
 
 def positive_arc(a, b):
     """Centre angle and half-width of the arc where a + b.u > 0 (where rho is finite)."""
-    nb = np.hypot(b[..., 0], b[..., 1])
-    phi = np.arctan2(b[..., 1], b[..., 0])
-    w = np.arccos(np.clip(-a / np.maximum(nb, 1e-300), -1.0, 1.0))
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    phi, w = _positive_arcs(np.ascontiguousarray(a.reshape(-1)), np.ascontiguousarray(b.reshape(-1, 2)))
+    return phi.reshape(a.shape), w.reshape(a.shape)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _positive_arc(a, bx, by):
+    nb = math.hypot(bx, by)
+    c = min(max(-a / max(nb, 1e-300), -1.0), 1.0)
+    return math.atan2(by, bx), math.acos(c)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _positive_arcs(a, b):
+    phi, w = np.empty(len(a)), np.empty(len(a))
+    for r in range(len(a)):
+        phi[r], w[r] = _positive_arc(a[r], b[r, 0], b[r, 1])
     return phi, w
 
 
@@ -193,23 +207,10 @@ def walk(sites, discs, candidates, hull_mode: bool, max_steps=None,
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _mod2pi(x):
-    # numpy's float mod: the sign of the divisor
-    return x % TWO_PI
-
-
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _ahead1(angle, start):
-    return _mod2pi(angle - start + ANGLE_TOL) - ANGLE_TOL
-
-
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _positive_arc(a, bx, by):
-    nb = math.hypot(bx, by)
-    phi = math.atan2(by, bx)
-    c = -a / max(nb, 1e-300)
-    c = min(max(c, -1.0), 1.0)
-    return phi, math.acos(c)
+def _ahead(angle, start):
+    """Counterclockwise advance from start to angle, in (-ANGLE_TOL, 2 pi - ANGLE_TOL]
+    (float % takes the divisor's sign, as np.mod)."""
+    return (angle - start + ANGLE_TOL) % TWO_PI - ANGLE_TOL
 
 
 def _walk_chunk(sites, discs, cand, sectors, steps, far):
@@ -287,11 +288,16 @@ def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode
             s = angle
             sl = slot
             aj = A[sl]
+            # in the frame of s' = s - ANGLE_TOL: there the angle ahead is the angle itself
             cs = math.cos(s - ANGLE_TOL)
             sn = math.sin(s - ANGLE_TOL)
             bjx = cs * Bx[sl] + sn * By[sl]
             bjy = cs * By[sl] - sn * Bx[sl]
             nbj = math.sqrt(bjx * bjx + bjy * bjy)
+            # 1/rho at round-off level is a vertex at infinity (collinear equal discs), not a
+            # vertex. On a hull disc the hull decides what is at infinity (its sectors), so
+            # only round-off is; a cell the hull says is bounded keeps 1e-10 (far vertices
+            # there are missing candidates; their huge circles would make every disc one)
             if hull_mode and far_ok:
                 far_thr = INF_ULPS * (abs(aj) + nbj)
             else:
@@ -306,6 +312,8 @@ def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode
                 dby = cs * By[k] - sn * Bx[k] - bjy
                 ndb2 = dbx * dbx + dby * dby
                 inv = 1.0 / math.sqrt(ndb2)
+                # site k takes over where (b_k - b_j).u > a_j - a_k: an arc exists where
+                # |a_j - a_k| <= |b_k - b_j|; its start is u = (b_k - b_j) / |.| turned clockwise by w
                 cosw = (aj - A[k]) * inv
                 usable = abs(cosw) <= 1.0 + 1e-12 and k != sl
                 cosw = min(max(cosw, -1.0), 1.0)
@@ -318,6 +326,10 @@ def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode
                 ir = aj + bjx * x_ + bjy * y_
                 inv_rho[k] = ir
                 usable = usable and ir > far_thr
+                # the first takeover ahead by a pseudo-angle (monotone in the angle, no atan2 per
+                # candidate), the two first measured exactly. The diamond angle (1 - x / (|x| + |y|)
+                # above the axis, 3 + x / (|x| + |y|) below) has slope >= 1/2 everywhere; uy itself
+                # is flat at 90 degrees, where two takeovers 1e-9 apart rounded to one value
                 if usable:
                     q = x_ / (abs(x_) + abs(y_))
                     p = 1.0 - q if y_ >= 0 else 3.0 + q
@@ -332,13 +344,13 @@ def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode
                     k2 = k
             ukx, uky = ux[kk], uy[kk]
             if kk >= 0 and np.isfinite(pseudo[kk]):
-                d_best = _mod2pi(math.atan2(uky, ukx)) - ANGLE_TOL
+                d_best = math.atan2(uky, ukx) % TWO_PI - ANGLE_TOL
             else:
                 d_best = np.inf
             tie = False
             if kw > 1:
                 if k2 >= 0 and np.isfinite(pseudo[k2]):
-                    d_two = _mod2pi(math.atan2(uy[k2], ux[k2])) - ANGLE_TOL
+                    d_two = math.atan2(uy[k2], ux[k2]) % TWO_PI - ANGLE_TOL
                 else:
                     d_two = np.inf
                 tie = d_two - d_best < TIE_TOL
@@ -351,28 +363,32 @@ def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode
             if hull_mode:
                 if not has_sec:
                     phi, w = _positive_arc(aj, Bx[sl], By[sl])
-                    d_end = _ahead1(phi + w, s)
+                    d_end = _ahead(phi + w, s)
                     if d_best > d_end:
                         to_inf = True
                         go_fr = True
                 else:
                     for q_ in range(n_sec):
                         if np.isfinite(sec_s[r, q_]):
-                            d_sec_row[q_] = _ahead1(sec_s[r, q_], s)
+                            d_sec_row[q_] = _ahead(sec_s[r, q_], s)
                         else:
                             d_sec_row[q_] = np.inf
                     if last_sec >= 0:
-                        d_sec_row[last_sec] = TWO_PI - _ahead1(s, sec_s[r, last_sec])
+                        # the sector just left (possibly of zero length) is next a full turn later
+                        # (measured with _ahead: back 1e-16 before its start is not 2 pi after it)
+                        d_sec_row[last_sec] = TWO_PI - _ahead(s, sec_s[r, last_sec])
                     k_sec = 0
                     for q_ in range(1, n_sec):
                         if d_sec_row[q_] < d_sec_row[k_sec]:
                             k_sec = q_
                     d_sec = d_sec_row[k_sec]
+                    # a takeover just before the sector's start, from its previous disc, is the
+                    # sector itself (the hull resolves directions to its ANGLE_TOL only)
                     from_prev = cand[r, sl] == sec_p[r, k_sec]
                     if np.isfinite(d_sec) and (d_best >= d_sec or (from_prev and d_best > d_sec - SECTOR_TOL)):
                         to_inf = True
                         go_hs = True
-            if abs(d_best) < TIE_TOL and acc > 0:
+            if abs(d_best) < TIE_TOL and acc > 0:  # a takeover at the previous one's point: co-circular
                 tie = True
             finite = np.isfinite(d_best)
             if not to_inf and finite and acc + d_best <= TWO_PI:
@@ -404,7 +420,7 @@ def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode
                     for k in range(kw):
                         if np.isfinite(A[k]):
                             phi_k, w_k = _positive_arc(A[k], Bx[k], By[k])
-                            pseudo[k] = _ahead1(phi_k - w_k, s_end)  # (reused: d_start)
+                            pseudo[k] = _ahead(phi_k - w_k, s_end)  # (reused: d_start)
                         else:
                             pseudo[k] = np.inf
                         first = min(first, pseudo[k])
