@@ -120,14 +120,16 @@ def site_index(sites_flat, v):
     return counting_index(np.asarray(sites_flat, np.int64), v)
 
 
+@njit(cache=True, nogil=True)
 def _corner_after(f):
-    """Flat (triangle, corner) index 3 t + k -> 3 t + (k + 1) % 3."""
-    return f + np.where(f % 3 == 2, -2, 1)
+    """Flat (triangle, corner) index 3 t + k -> 3 t + (k + 1) % 3 (a number, or an array)."""
+    return f - f % 3 + (f + 1) % 3
 
 
+@njit(cache=True, nogil=True)
 def _corner_before(f):
-    """Flat (triangle, corner) index 3 t + k -> 3 t + (k + 2) % 3."""
-    return f + np.where(f % 3 == 0, 2, -1)
+    """Flat (triangle, corner) index 3 t + k -> 3 t + (k + 2) % 3 (a number, or an array)."""
+    return f - f % 3 + (f + 2) % 3
 
 
 MERGE_ULPS = 64  # a far circle's centre is known to its last bits only: merged within this many ulps too
@@ -285,7 +287,7 @@ def _preferred_rows(a, b, n, label):
 
 
 @njit(cache=True, nogil=True)
-def _successors(ts, order, n):
+def _successors(site, order, n):
     """In the sorted (site, parameter) order of the (triangle, corner)s: each one's
     successor around its site (cyclic), and whether the two are joined by a channel
     (the site after the first is the site before the second; a box side's last
@@ -295,23 +297,22 @@ def _successors(ts, order, n):
     joined = np.empty(m, np.bool_)
     start = 0
     while start < m:
-        s = ts[order[start] // 3, order[start] % 3]
+        s = site[order[start]]
         stop = start + 1
-        while stop < m and ts[order[stop] // 3, order[stop] % 3] == s:
+        while stop < m and site[order[stop]] == s:
             stop += 1
         for p in range(start, stop):
             q = p + 1 if p + 1 < stop else start
             succ[p] = q
-            f, g = order[p], order[q]
-            nxt = ts[f // 3, (f % 3 + 2) % 3]
-            prev_q = ts[g // 3, (g % 3 + 1) % 3]
-            joined[p] = nxt == prev_q and not (q == start and s >= n)
+            # the site after p's (before it in its triangle) is the site before q's (after it)
+            same = site[_corner_before(order[p])] == site[_corner_after(order[q])]
+            joined[p] = same and not (q == start and s >= n)
         start = stop
     return succ, joined
 
 
 @njit(cache=True, nogil=True)
-def _finite_channels(ts, order, succ, joined, param_s, touch, n, label, extra):
+def _finite_channels(site, order, succ, joined, param_s, touch, n, label, extra):
     """The joined pairs whose channel is kept from this site (see _preferred): sites,
     end triangles, parameter range and corners, in arrays with ``extra`` rows left
     at the end (the open channels'); the channel at each triangle side (3 t + k:
@@ -321,9 +322,7 @@ def _finite_channels(ts, order, succ, joined, param_s, touch, n, label, extra):
     count = 0
     for p in range(m):
         if joined[p]:
-            f = order[p]
-            a, b = ts[f // 3, f % 3], ts[f // 3, (f % 3 + 2) % 3]
-            if _preferred(a, b, n, label):
+            if _preferred(site[order[p]], site[_corner_before(order[p])], n, label):
                 keep[p] = True
                 count += 1
     rows = count + extra
@@ -331,7 +330,7 @@ def _finite_channels(ts, order, succ, joined, param_s, touch, n, label, extra):
     tri = np.empty((rows, 2), np.int64)
     rng = np.empty((rows, 2))
     corners = np.empty((rows, 4, 2))
-    tri_ch = np.full(3 * len(ts), -1, np.int64)
+    tri_ch = np.full(len(site), -1, np.int64)
     twice = False
     c = 0
     for p in range(m):
@@ -339,11 +338,10 @@ def _finite_channels(ts, order, succ, joined, param_s, touch, n, label, extra):
             continue
         q = succ[p]
         f0, f1 = order[p], order[q]  # a's corner at both ends
-        b0 = f0 + 2 if f0 % 3 == 0 else f0 - 1  # b's corner in t0 (the one before a)
-        b1 = f1 - 2 if f1 % 3 == 2 else f1 + 1  # b's corner in t1 (the one after a)
-        a = ts[f0 // 3, f0 % 3]
+        b0, b1 = _corner_before(f0), _corner_after(f1)  # b's corner in t0 (before a), in t1 (after a)
+        a = site[f0]
         sites_[c, 0] = a
-        sites_[c, 1] = ts[b0 // 3, b0 % 3]
+        sites_[c, 1] = site[b0]
         tri[c, 0] = f0 // 3
         tri[c, 1] = f1 // 3
         lo, hi = param_s[p], param_s[q]
@@ -363,7 +361,8 @@ def assemble_channels(sites, tri, hull, events, label) -> dict:
     n = sites.n_discs
     ts, pts, cen = tri["triangle_sites"], tri["triangle_points"], tri["triangle_center"]
     T = len(ts)
-    # every (triangle, corner), flat (3 t + corner): its site, the site before it and after it (counterclockwise)
+    # every (triangle, corner), flat (3 t + corner): its site (the sites before and after it are
+    # those of _corner_after and _corner_before: counterclockwise around the circle)
     site = ts.reshape(-1)
     touch = pts.reshape(-1, 2)
     param = sites.parameter(touch, site)
@@ -380,7 +379,7 @@ def assemble_channels(sites, tri, hull, events, label) -> dict:
         order[run] = sub[np.lexsort((tie, param[sub], site[sub]))]
         site_s, param_s = site[order], param[order]
     del param
-    succ, joined = _successors(ts, order, n)
+    succ, joined = _successors(site, order, n)
     # an unbounded cell: where its edge leaves to infinity, the two triangles are not joined
     for i, ang in zip(events.hull_sites[events.hull_kind > 0, 0], events.hull_angle[events.hull_kind > 0]):
         lo, hi = np.searchsorted(site_s, i), np.searchsorted(site_s, i, side="right")
@@ -435,7 +434,7 @@ def assemble_channels(sites, tri, hull, events, label) -> dict:
     # finite channels, from their preferred site: a at corner p of t0 (b after it), at p' of t1 (b before it);
     # then the open ones in the rows left at the end
     channel_sites, channel_triangles, channel_range, corners, tri_ch, twice = _finite_channels(
-        ts, order, succ, joined, param_s, touch, n, label, len(ca))
+        site, order, succ, joined, param_s, touch, n, label, len(ca))
     F = len(channel_sites) - len(ca)
     channel_sites[F:] = np.stack([ca, cb], 1)
     channel_triangles[F:] = np.stack([c0, c1], 1)
@@ -492,8 +491,7 @@ def _twins_agree(order, succ, joined) -> bool:
     for p in range(m):
         # e is the corner k + 2 of s in T_a and k + 1 of s in T_b
         fa, fb = order[p], order[succ[p]]
-        e_in_a = at[fa + 2 if fa % 3 == 0 else fa - 1]
-        e_in_b = at[fb - 2 if fb % 3 == 2 else fb + 1]
+        e_in_a, e_in_b = at[_corner_before(fa)], at[_corner_after(fb)]
         if joined[p]:
             if succ[e_in_b] != e_in_a or not joined[e_in_b]:
                 return False

@@ -95,7 +95,7 @@ def _relabel(part, label, sites) -> Partition:
     triple_codes(ts[:0], v)  # the overflow check: the order is by (ts0, ts1, ts2)
     t_order = group_sort(ts[:, 0], ts[:, 1] * v + ts[:, 2])
     cs = part.channel_sites
-    _relabel_rows(cs, label)
+    cs[:] = label[cs]
     c_order = group_sort(cs[:, 0], cs[:, 1])
     t_new, c_new = (np.empty(len(o), np.int64) for o in (t_order, c_order))
     t_new[t_order] = np.arange(len(t_order))
@@ -128,13 +128,6 @@ def _relabel_rotate(ts, pts, tch, label):
             x[t, 0], x[t, 1], x[t, 2] = x[t, r], x[t, (r + 1) % 3], x[t, (r + 2) % 3]
         for k in range(2):
             pts[t, 0, k], pts[t, 1, k], pts[t, 2, k] = pts[t, r, k], pts[t, (r + 1) % 3, k], pts[t, (r + 2) % 3, k]
-
-
-@njit(cache=True, nogil=True)
-def _relabel_rows(x, label):
-    for p in range(len(x)):
-        for k in range(x.shape[1]):
-            x[p, k] = label[x[p, k]]
 
 
 @njit(cache=True, nogil=True)
@@ -503,13 +496,8 @@ def _rises_above(centres, radii, normals, offsets, n, d, cand, s0, s1, after):
             if u1x * -bjy - u1y * -bjx >= 0 and -bjx * u2y - -bjy * u2x >= 0:
                 low = aj - np.hypot(bjx, bjy)
             pieces.append((u1x, u1y, u2x, u2y, aj, bjx, bjy, abs(aj) + np.hypot(bjx, bjy), low))
-    floor = np.inf  # below it on every piece (with twice the margin): not a candidate at all
-    for piece in pieces:
-        floor = min(floor, piece[8] - 2e-9 * piece[7])
     hit = np.zeros(m, np.bool_)
     for k in range(m):
-        if top_m[k] + 2e-9 * size_m[k] < floor:
-            continue
         for u1x, u1y, u2x, u2y, aj, bjx, bjy, size_j, low in pieces:
             if top_m[k] - low < -1e-9 * (size_m[k] + size_j):
                 continue
