@@ -11,8 +11,7 @@ from pathlib import Path
 STAMP = "numba-sources.sha256"
 
 
-def refresh_kernel_cache() -> None:
-    root = Path(__file__).parent
+def refresh_kernel_cache(root: Path = Path(__file__).parent) -> None:
     try:
         digest = hashlib.sha256()
         for path in sorted(root.rglob("*.py")):

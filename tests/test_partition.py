@@ -1246,3 +1246,50 @@ def test_unchecked_partition_has_an_empty_certificate():
     """check=False builds without the certificate: an empty one, never null in the files."""
     part = build_partition(np.array([[0.0, 0.0], [3.0, 0.0], [1.0, 2.0]]), np.full(3, 0.5), check=False)
     assert part.certificate == {} and part.n_triangles == 1
+
+
+def test_walk_does_not_depend_on_its_chunks():
+    """The walk runs its rows in chunks on every core (20000 rows: 5 chunks); walking the
+    rows in blocks one at a time gives the same rows, bit for bit."""
+    from gdmesh.geometry.sites import Sites
+    from gdmesh.partition.build import _candidates, _Neighbours
+    from gdmesh.partition.walk import walk
+
+    centres, radii = jittered_lattice(np.random.default_rng(8), 141)
+    sites = Sites.build(centres, radii, Box(0.0, 0.0, 1.0, 1.0))
+    discs = np.arange(sites.n_discs)
+    cand, _ = _candidates(_Neighbours(sites), sites, discs, 10, None)
+    whole = walk(sites, discs, cand, False)
+    blocks = [walk(sites, discs[s:s + 3000], cand[s:s + 3000], False) for s in range(0, len(discs), 3000)]
+
+    def rows(results):
+        vs = np.concatenate([r.vertex_sites for r in results])
+        data = np.concatenate([vs, np.concatenate([r.vertex_x for r in results]).view(np.int64),
+                               np.concatenate([r.vertex_t for r in results]).view(np.int64)[:, None]], 1)
+        return data[np.lexsort(data.T[::-1])]
+
+    assert len(whole.vertex_t) > 100000 and not len(whole.failed_discs)
+    assert np.array_equal(rows([whole]), rows(blocks))
+
+
+def test_compiled_caches_are_cleared_when_any_source_changes(tmp_path):
+    """numba checks only a cached function's own file; the stamp over every source clears the
+    caches of all when any changed (a kernel holds the helpers it calls from other files)."""
+    from gdmesh._kernel_cache import refresh_kernel_cache
+
+    (tmp_path / "a.py").write_text("x = 1\n")
+    (tmp_path / "sub" / "__pycache__").mkdir(parents=True)
+    (tmp_path / "sub" / "b.py").write_text("y = 2\n")
+    cache = tmp_path / "sub" / "__pycache__"
+    cached = [cache / "b.f-1.py311.nbi", cache / "b.f-1.py311.1.nbc"]
+    for f in cached:
+        f.write_bytes(b"old")
+    refresh_kernel_cache(tmp_path)  # no stamp yet: cleared
+    assert not any(f.exists() for f in cached)
+    for f in cached:
+        f.write_bytes(b"new")
+    refresh_kernel_cache(tmp_path)  # nothing changed: kept
+    assert all(f.exists() for f in cached)
+    (tmp_path / "a.py").write_text("x = 3\n")  # another file than the cached one
+    refresh_kernel_cache(tmp_path)
+    assert not any(f.exists() for f in cached)
