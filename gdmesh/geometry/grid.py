@@ -29,9 +29,20 @@ def bucket_grid(points) -> BucketGrid:
     n = len(points)
     h = max(np.sqrt(w * hgt / n), max(w, hgt) / n) or 1.0
     nx, ny = int(w / h) + 1, int(hgt / h) + 1
-    cells = _cells(points, lo[0], lo[1], h, nx, ny)
+    start, items, prefix = _bucket(points, lo[0], lo[1], h, nx, ny)
+    return BucketGrid(float(lo[0]), float(lo[1]), float(h), nx, ny, start, items, prefix)
+
+
+@njit(cache=True, nogil=True)
+def _bucket(points, x0, y0, h, nx, ny):
+    # one compiled call: with the cells array handed back to Python in between, the 10^6
+    # partition's peak was 1.51-1.63 GB instead of 1.37-1.40 GB (the heap's layout)
+    cells = np.empty(len(points), np.int64)
+    for m in range(len(points)):
+        ix, iy = cell_of(points[m, 0], points[m, 1], x0, y0, h, nx, ny)
+        cells[m] = iy * nx + ix
     start, items = counting_index(cells, nx * ny)
-    return BucketGrid(float(lo[0]), float(lo[1]), float(h), nx, ny, start, items, _prefix(start, nx, ny))
+    return start, items, _prefix(start, nx, ny)
 
 
 @njit(cache=True, nogil=True)
@@ -56,15 +67,6 @@ def counting_index(keys, v):
 def cell_of(x, y, x0, y0, h, nx, ny):
     """The column and row of the cell holding (x, y) (the grid's own points: in range)."""
     return min(int((x - x0) / h), nx - 1), min(int((y - y0) / h), ny - 1)
-
-
-@njit(cache=True, nogil=True)
-def _cells(points, x0, y0, h, nx, ny):
-    cells = np.empty(len(points), np.int64)
-    for m in range(len(points)):
-        ix, iy = cell_of(points[m, 0], points[m, 1], x0, y0, h, nx, ny)
-        cells[m] = iy * nx + ix
-    return cells
 
 
 @njit(cache=True, nogil=True)
