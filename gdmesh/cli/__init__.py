@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import logging
 import sys
 
@@ -13,8 +14,21 @@ from gdmesh.errors import GdmeshError
 log = logging.getLogger("gdmesh")
 
 
+#: subcommand -> its module, imported when the subcommand runs (or help lists it): all of
+#: them at start-up cost 0.25 s (scipy.sparse for the conductivity solver, KD-trees, ...)
+SUBCOMMANDS = {name: f"gdmesh.cli.{name}" for name in ("info", "partition", "generate", "mesh", "plot", "conductivity")}
+
+
 class GdmeshGroup(click.Group):
     """Turns GdmeshError into one line on stderr and its exit code (no traceback)."""
+
+    def list_commands(self, ctx):
+        return list(SUBCOMMANDS)
+
+    def get_command(self, ctx, name):
+        if name not in SUBCOMMANDS:
+            return None
+        return importlib.import_module(SUBCOMMANDS[name]).command
 
     def invoke(self, ctx):
         try:
@@ -40,16 +54,6 @@ def cli(verbose: int, quiet: int):
     log.handlers[:] = [handler]
     log.setLevel(max(logging.DEBUG, min(level, logging.ERROR)))
     log.propagate = False
-
-
-def _register():
-    from gdmesh.cli import conductivity, generate, info, mesh, partition, plot
-
-    for module in (info, partition, generate, mesh, plot, conductivity):
-        cli.add_command(module.command)
-
-
-_register()
 
 
 def _keep_freed_memory():

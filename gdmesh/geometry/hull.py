@@ -13,7 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
 
 TWO_PI = 2 * np.pi
 ANGLE_TOL = 1e-9  # an overtaking this far behind is "here": wider than the tie tolerance below
@@ -64,6 +63,8 @@ def hull_candidates(centres, radii) -> np.ndarray:
     n = len(radii)
     if n <= 3:
         return np.arange(n)
+    from scipy.spatial import ConvexHull, QhullError  # here: 0.2 s of start-up that box mode does without
+
     try:
         hull = ConvexHull(centres)
     except QhullError:  # all centres collinear (or coincident): every disc may count

@@ -20,6 +20,7 @@ import numpy as np
 
 from gdmesh.errors import InputError
 from gdmesh.inclusions.model import DEFAULT_MATERIAL, Box, InclusionSet, material_index
+from gdmesh.inclusions.plain_csv import plain_rows
 
 # CSV: the numeric columns of each shape, and the optional ones
 CSV_SHAPES = {"disc": ("x", "y", "r")}
@@ -64,13 +65,13 @@ def read_inclusions(path: str, fmt: str | None = None) -> InclusionSet:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise InputError(f"{source}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
-    if not text.strip():
+    if not text or text.isspace():  # (no stripped copy of a large file)
         raise InputError(f"{source}: the file is empty")
     fmt = (fmt or _format_of(source, text)).lower()
     if fmt == "json":
         return _read_json(text, source)
     if fmt == "csv":
-        return _read_csv(text, source)
+        return _read_csv(text, source, data if len(data) == len(text) else None)
     raise InputError(f"{source}: unknown input format {fmt!r} (use .csv or .json)")
 
 
@@ -78,15 +79,21 @@ def _format_of(source: str, text: str) -> str:
     suffix = Path(source).suffix.lower().lstrip(".")
     if suffix in ("csv", "json"):
         return suffix
-    return "json" if text.lstrip().startswith(("{", "[")) else "csv"
+    return "json" if re.match(r"\s*[{\[]", text) else "csv"
 
 
 # ---------------------------------------------------------------- CSV
 
 def _data_lines(text: str):
-    """(line number, fields) of every non-blank, non-comment line."""
-    for number, line in enumerate(text.split("\n"), start=1):
-        body = line.split("#", 1)[0].strip()
+    """(line number, fields) of every non-blank, non-comment line (lazily: the header
+    is the first, and splitting 10^6 lines to find it took 0.1 s)."""
+    start, number = 0, 0
+    while start < len(text):
+        end = text.find("\n", start)
+        end = len(text) if end < 0 else end
+        number += 1
+        body = text[start:end].split("#", 1)[0].strip()
+        start = end + 1
         if body:
             yield number, [f.strip() for f in body.split(",")]
 
@@ -95,7 +102,8 @@ BOX_COMMENT = re.compile(r"^\s*#\s*box\s*:\s*(.*)$", re.IGNORECASE)
 BLANKISH = re.compile(r"^[^\S\n]+(?=#|$)", re.MULTILINE)  # the spaces of a blank line or before a comment
 
 
-def _read_csv(text: str, source: str) -> InclusionSet:
+def _read_csv(text: str, source: str, ascii_bytes: bytes | None = None) -> InclusionSet:
+    """``ascii_bytes``: the file's bytes if they are its text (ASCII), for the compiled fast path."""
     rows = _data_lines(text)
     header_line, header = next(rows, (None, None))
     if header is None:
@@ -125,21 +133,13 @@ def _read_csv(text: str, source: str) -> InclusionSet:
     start = 0
     for _ in range(header_line):  # the body: everything after the header line
         start = text.find("\n", start) + 1 or len(text)
-    body = text[start:]
-    try:
-        values, names = _parse_rows(body, columns, numeric)
-    except (ValueError, IndexError) as exc:
-        # np.loadtxt skips empty lines and lines starting with "#", but not a line of
-        # spaces or an indented comment: empty those, and try once more
-        cleaned = BLANKISH.sub("", body)
-        try:
-            if cleaned == body:
-                raise exc
-            values, names = _parse_rows(cleaned, columns, numeric)
-        except (ValueError, IndexError) as exc2:
-            _locate_csv_error(text, source, columns, numeric)
-            # the slow pass finds every error the fast path can meet; this is only a safety net
-            raise InputError(f"{source}: cannot read the rows ({exc2})") from None
+    values = None
+    if ascii_bytes is not None and len(numeric) == len(columns):  # numbers only: the compiled scan
+        values = plain_rows(ascii_bytes, start, len(columns))
+    if values is not None:
+        values, names = (values if numeric == sorted(numeric) else values[:, numeric]), None
+    else:
+        values, names = _read_rows(text, start, source, columns, numeric)
     if values.shape[0] == 0:
         raise InputError(f"{source}: no inclusions after the header")
     if names is not None and np.any(names == ""):
@@ -149,8 +149,27 @@ def _read_csv(text: str, source: str) -> InclusionSet:
                         box_where)
 
 
+def _read_rows(text: str, start: int, source: str, columns: list[str], numeric: list[int]):
+    """The rows after text[:start] by np.loadtxt: (values (M, 3), material names or None)."""
+    body = text[start:]
+    try:
+        return _parse_rows(body, columns, numeric)
+    except (ValueError, IndexError) as exc:
+        # np.loadtxt skips empty lines and lines starting with "#", but not a line of
+        # spaces or an indented comment: empty those, and try once more
+        cleaned = BLANKISH.sub("", body)
+        try:
+            if cleaned == body:
+                raise exc
+            return _parse_rows(cleaned, columns, numeric)
+        except (ValueError, IndexError) as exc2:
+            _locate_csv_error(text, source, columns, numeric)
+            # the slow pass finds every error the fast path can meet; this is only a safety net
+            raise InputError(f"{source}: cannot read the rows ({exc2})") from None
+
+
 def _parse_rows(body: str, columns: list[str], numeric: list[int]):
-    """The fast path: (values (M, 3), material names or None); ValueError if anything is off."""
+    """The vectorized path: (values (M, 3), material names or None); ValueError if anything is off."""
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # "input contained no data": reported by the caller
         values = np.loadtxt(io.StringIO(body), delimiter=",", comments="#", usecols=numeric,

@@ -12,7 +12,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy.spatial import cKDTree
 
 from gdmesh.errors import InputError
 from gdmesh.geometry.grid import bucket_grid, window
@@ -47,6 +46,8 @@ def close_pairs(centres: np.ndarray, radii: np.ndarray, max_gap: float):
     Returns (pairs (M, 2) int64, gaps (M,)), pairs sorted lexicographically.
     Exact (no pair is missed), O(N log N) for bounded radius ratios per bucket.
     """
+    from scipy.spatial import cKDTree  # here: 0.2 s of start-up that the grid path does without
+
     n = len(radii)
     if n < 2:
         return np.empty((0, 2), np.int64), np.empty(0)
@@ -105,31 +106,38 @@ def _window_counts(centres, reach, grid):
     return counts
 
 
-@njit(cache=True, nogil=True)
 def _grid_pairs(centres, radii, reach, few, max_gap, grid):
-    """The pairs i < j with gap <= max_gap, from the discs i marked ``few`` (counted, then filled)."""
-    total = 0
-    for fill in (False, True):
-        if fill:
-            pairs, gaps = np.empty((total, 2), np.int64), np.empty(total)
-        k = 0
-        for i in range(len(centres)):
-            if not few[i]:
-                continue
-            ix0, ix1, iy0, iy1, _ = window(centres[i, 0], centres[i, 1], reach[i], grid)
-            for iy in range(iy0, iy1 + 1):
-                for c in range(iy * grid.nx + ix0, iy * grid.nx + ix1 + 1):
-                    for j in grid.items[grid.start[c]:grid.start[c + 1]]:
-                        if j <= i:
-                            continue
-                        dx, dy = centres[i, 0] - centres[j, 0], centres[i, 1] - centres[j, 1]
-                        gap = np.sqrt(dx * dx + dy * dy) - (radii[i] + radii[j])
-                        if gap <= max_gap:
-                            if fill:
-                                pairs[k, 0], pairs[k, 1], gaps[k] = i, j, gap
-                            k += 1
-        total = k
-    return pairs, gaps
+    """The pairs i < j with gap <= max_gap, from the discs i marked ``few``: one pass into
+    room for N pairs (touching pairs are few), a second one only if they did not fit."""
+    pairs, gaps, total = _grid_pair_pass(centres, radii, reach, few, max_gap, grid, len(centres))
+    if total > len(pairs):
+        pairs, gaps, total = _grid_pair_pass(centres, radii, reach, few, max_gap, grid, total)
+    return pairs[:total], gaps[:total]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _grid_pair_pass(centres, radii, reach, few, max_gap, grid, room):
+    # cell by cell, on copies in cell order: a cell's neighbours are then near in memory
+    # (in input order every neighbour is a cache miss: 3x slower at 10^6)
+    order = grid.items
+    xy, rad = centres[order], radii[order]
+    pairs, gaps = np.empty((room, 2), np.int64), np.empty(room)
+    k = 0
+    for p in range(len(order)):
+        i = order[p]
+        if not few[i]:
+            continue
+        ix0, ix1, iy0, iy1, _ = window(xy[p, 0], xy[p, 1], reach[i], grid)
+        for iy in range(iy0, iy1 + 1):
+            for q in range(grid.start[iy * grid.nx + ix0], grid.start[iy * grid.nx + ix1 + 1]):
+                dx, dy = xy[p, 0] - xy[q, 0], xy[p, 1] - xy[q, 1]
+                gap = np.sqrt(dx * dx + dy * dy) - (rad[p] + rad[q])
+                j = order[q]
+                if gap <= max_gap and j > i:  # the rare test first: no branch to mispredict
+                    if k < room:
+                        pairs[k, 0], pairs[k, 1], gaps[k] = i, j, gap
+                    k += 1
+    return pairs, gaps, k
 
 
 def validate_box(box: Box, where: str) -> None:

@@ -6,9 +6,6 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from gdmesh.geometry.bisector import channel_points
 from gdmesh.geometry.grid import counting_index
@@ -140,6 +137,10 @@ def close_clusters(points, tol):
     (connected components). A co-circular vertex 1e6 out is computed by its discs a few
     ulps (1e-10) apart, above any tolerance of the input's size; merging there moves the
     polygon's corners by that times r / t only."""
+    from scipy.sparse import coo_matrix  # here: scipy's start-up (0.2 s) only when there are ties
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
     if len(points) < 2:
         return np.zeros(len(points), np.int64)
     mag = np.abs(points).max(axis=1)

@@ -20,7 +20,6 @@ import logging
 
 import numpy as np
 from numba import njit
-from scipy.spatial import cKDTree
 
 from gdmesh.errors import CertificateError, InputError
 from gdmesh.geometry.grid import bucket_grid, cell_of
@@ -169,8 +168,10 @@ class _Neighbours:
         self._tree = None
 
     @property
-    def tree(self) -> cKDTree:
+    def tree(self):
         if self._tree is None:
+            from scipy.spatial import cKDTree  # here: 0.2 s of start-up, and the grid answers most
+
             self._tree = cKDTree(self.sites.centres)
         return self._tree
 

@@ -16,7 +16,6 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numba import njit
-from scipy.spatial import cKDTree
 
 from gdmesh.geometry.grid import bucket_grid, window
 
@@ -114,6 +113,8 @@ def worst_empty_violation(part) -> float:
 
 def _kd_worst(s, v, t, rmax) -> float:
     """max over the circles (v, t) of (t - the least gap of a disc to v), by a KD-tree."""
+    from scipy.spatial import cKDTree  # here: 0.2 s of start-up, and the grid answers most
+
     tree = cKDTree(s.centres)
     k = min(s.n_discs, 8)
     d, idx = tree.query(v, k=k, workers=-1)
