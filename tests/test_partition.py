@@ -32,6 +32,7 @@ import brute_force as bf  # noqa: E402
 
 from gdmesh.geometry.bisector import channel_points  # noqa: E402
 from gdmesh.inclusions.model import Box  # noqa: E402
+from gdmesh.io.partition_io import ARRAYS  # noqa: E402
 from gdmesh.partition.build import build_partition  # noqa: E402
 from gdmesh.partition.certificate import channel_areas, triangle_areas  # noqa: E402
 
@@ -1270,6 +1271,32 @@ def test_walk_does_not_depend_on_its_chunks():
 
     assert len(whole.vertex_t) > 100000 and not len(whole.failed_discs)
     assert np.array_equal(rows([whole]), rows(blocks))
+
+
+@pytest.mark.parametrize("box", [Box(0.0, 0.0, 1.0, 1.0), None], ids=["box", "hull"])
+def test_walk_rows_beyond_their_region_are_walked_again(monkeypatch, box):
+    """The walk writes each chunk's rows into a region sized for about 8 vertices a cell;
+    with room for one walk only, every chunk overflows and its other discs are walked
+    again with their whole step budget: the same partition, array for array."""
+    import gdmesh.partition.walk as walk_module
+
+    centres, radii = jittered_lattice(np.random.default_rng(9), 60)
+    ref = build_partition(centres, radii, box)
+    short = []  # discs a region left over, per walked chunk
+    real = walk_module._walk_rows
+
+    def counted(*args):
+        nv, nh, stop = real(*args)
+        short.append(len(args[5]) - stop)  # (args[5]: the chunk's discs)
+        return nv, nh, stop
+
+    monkeypatch.setattr(walk_module, "_walk_rows", counted)
+    monkeypatch.setattr(walk_module, "ROWS_PER_CELL", 0)
+    got = build_partition(centres, radii, box)
+    assert sum(short) > len(radii)  # (most discs of every round were walked again)
+    for name in ARRAYS + ("triangle_neighbors",):
+        assert np.array_equal(getattr(got, name), getattr(ref, name)), name
+    assert got.certificate == ref.certificate
 
 
 def test_compiled_caches_are_cleared_when_any_source_changes(tmp_path):

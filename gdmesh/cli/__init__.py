@@ -74,6 +74,20 @@ def _keep_freed_memory():
         pass
 
 
+def release_freed_memory():
+    """Hand the heap's freed pages back to the system (Linux) before a large write: the
+    file's page cache then takes those recently touched pages instead of fresh ones the
+    host must fault in (the 10^6 partition's NPZ: 2.2 -> 1.75 s)."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
+
+
 def main():
     _keep_freed_memory()
     cli(prog_name="gdmesh")

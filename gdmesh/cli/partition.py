@@ -9,6 +9,7 @@ from pathlib import Path
 
 import click
 
+from gdmesh.cli import release_freed_memory
 from gdmesh.cli.options import box_option, input_argument, input_format_option, load_inclusions, output_callback
 from gdmesh.partition.build import build_partition
 from gdmesh.io.partition_io import write_partition
@@ -56,6 +57,7 @@ def command(input, output, fmt, box, input_format, check):
     c = part.certificate
     log.info("partition: %d sites, %d triangles, %d channels; certified in %.2f s (area error %.1e)",
              c["sites"], c["triangles"], c["channels"], time.perf_counter() - t0, c["area"]["relative_error"])
+    release_freed_memory()
     write_partition(part, output, fmt, materials=inc.materials)
     if check:
         if output == "-":

@@ -67,6 +67,11 @@ def _write_npz(f, arrays: dict) -> None:
             value = np.asanyarray(value)
             info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
             with zf.open(info, "w", force_zip64=True) as member:
+                if value.dtype.kind not in "iU":  # written as they are (not in chunks of copies)
+                    value = np.ascontiguousarray(value)
+                    np.lib.format.write_array_header_1_0(member, np.lib.format.header_data_from_array_1_0(value))
+                    member.write(memoryview(value.reshape(-1)).cast("B"))
+                    continue
                 if value.dtype.kind != "i":
                     np.lib.format.write_array(member, value, allow_pickle=False)
                     continue

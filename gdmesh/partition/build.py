@@ -101,15 +101,20 @@ def _relabel(part, label, sites) -> Partition:
     c_new[c_order] = np.arange(len(c_order))
     _renumber(part.channel_triangles, t_new)
     _renumber(tch, c_new)
-    del ts, pts, tch, cs
-    # one array at a time, each freed once its new one is made (a gather, not cycles in
-    # place: cycles chain their cache misses)
-    for order, names in ((c_order, ("channel_sites", "channel_triangles", "channel_range", "channel_corners")),
-                         (t_order, ("triangle_sites", "triangle_points", "triangle_center", "triangle_radius",
-                                    "triangle_split", "triangle_channels"))):
-        for name in names:
-            setattr(part, name, getattr(part, name)[order])
-    cs = part.channel_sites
+    del ts, pts, tch
+    # each array's rows gathered, two columns at a time, into one scratch buffer and copied
+    # back: new gathered arrays were 0.6 GB of fresh pages (1.3-2.2 s at 10^6), one scratch
+    # of the widest array 0.2 GB (0.5 s), cycles in place chain their cache misses (+2.5 s)
+    arrays = [(c_order, [cs, part.channel_triangles, part.channel_range, part.channel_corners]),
+              (t_order, [part.triangle_sites, part.triangle_points, part.triangle_center, part.triangle_radius,
+                         part.triangle_split, part.triangle_channels])]
+    scratch = np.empty(2 * max(len(c_order), len(t_order)), np.int64)
+    for order, group in arrays:
+        for a in group if len(order) else ():
+            rows = a.reshape(len(order), -1).view(np.int64)  # (every partition array has 8-byte items)
+            for k in range(0, rows.shape[1], 2):
+                _permute_rows(rows[:, k:k + 2], order, scratch[:2 * len(order)].reshape(-1, 2))
+    del scratch, arrays
     indptr, site_ch = site_channel_lists(cs, v)
     part.sites, part.site_channels_indptr, part.site_channels = sites, indptr, site_ch
     part.split_sites = label[part.split_sites]
@@ -127,6 +132,19 @@ def _relabel_rotate(ts, pts, tch, label):
             x[t, 0], x[t, 1], x[t, 2] = x[t, r], x[t, (r + 1) % 3], x[t, (r + 2) % 3]
         for k in range(2):
             pts[t, 0, k], pts[t, 1, k], pts[t, 2, k] = pts[t, r, k], pts[t, (r + 1) % 3, k], pts[t, (r + 2) % 3, k]
+
+
+@njit(cache=True, nogil=True)
+def _permute_rows(x, order, scratch):
+    """x[:] = x[order], through ``scratch`` (at least x's width)."""
+    w = x.shape[1]
+    for i in range(len(order)):
+        src = order[i]
+        for k in range(w):
+            scratch[i, k] = x[src, k]
+    for i in range(len(order)):
+        for k in range(w):
+            x[i, k] = scratch[i, k]
 
 
 @njit(cache=True, nogil=True)

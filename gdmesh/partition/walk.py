@@ -171,7 +171,7 @@ def _positive_arcs(a, b):
 
 
 def walk(sites, discs, candidates, hull_mode: bool, max_steps=None,
-         sectors: HullSectors | None = None, far=None) -> WalkResult:
+         sectors: HullSectors | None = None, far=None, whole=False) -> WalkResult:
     """Walk the cells of ``discs`` (M,) against their ``candidates`` (M, K) (-1 = none),
     each for at most ``max_steps`` (one for all, or one per row; default 2 K + 8).
 
@@ -180,7 +180,8 @@ def walk(sites, discs, candidates, hull_mode: bool, max_steps=None,
     ``far`` (a bool per disc): cells the hull says are bounded whose far vertices
     count all the same (only round-off is at infinity, as on the hull).
     Chunks are independent and run on all cores; the result does not depend on
-    the number of threads.
+    the number of threads. ``whole``: room for every step of every walk (else for
+    the usual number of vertices; discs beyond it are walked again with ``whole``).
     """
     if hull_mode and sectors is None:
         from gdmesh.geometry.hull import disc_hull
@@ -193,17 +194,66 @@ def walk(sites, discs, candidates, hull_mode: bool, max_steps=None,
     far = np.zeros(sites.n_discs, bool) if far is None else far
     steps = np.broadcast_to(np.asarray(2 * candidates.shape[1] + 8 if max_steps is None else max_steps, np.int64),
                             (len(discs),))
-    job = lambda s: _walk_chunk(sites, discs[s:s + chunk], candidates[s:s + chunk], sectors if hull_mode else None,
-                                steps[s:s + chunk], far[discs[s:s + chunk]])
-    workers = min(workers, len(starts))
+    spans = [(s, min(s + chunk, len(discs))) for s in starts]
+    # one set of outputs for all chunks, allocated here: a region per chunk, sized for the
+    # rows a cell has on average (6) and its largest walk; the regions are then closed up
+    # in place. (Buffers of each chunk's step budget, made in the threads and then joined,
+    # were 0.3 GB of fresh pages at 10^6 that the main thread could not reuse.)
+    budget = [int(steps[a:b].sum()) for a, b in spans]
+    cap_v = budget if whole else [min(n, ROWS_PER_CELL * (b - a) + int(steps[a:b].max(initial=0)))
+                                  for n, (a, b) in zip(budget, spans)]
+    cap_h = [2 * n if whole else min(2 * n, (b - a) // 8 + 2 * int(steps[a:b].max(initial=0)))
+             for n, (a, b) in zip(budget, spans)] if hull_mode else [0] * len(spans)
+    out = _Rows(sum(cap_v), sum(cap_h), len(discs))
+    first_v, first_h = np.cumsum([0] + cap_v), np.cumsum([0] + cap_h)
+
+    def job(c):
+        a, b = spans[c]
+        return _walk_chunk(sites, discs[a:b], candidates[a:b], sectors if hull_mode else None, steps[a:b],
+                           far[discs[a:b]], out, first_v[c], first_v[c + 1], first_h[c], first_h[c + 1], a)
+
+    workers = min(workers, len(spans))
     if workers > 1:
         with ThreadPoolExecutor(workers) as pool:
-            parts = list(pool.map(job, starts))
+            done = list(pool.map(job, range(len(spans))))
     else:
-        parts = [job(s) for s in starts]
-    if len(parts) == 1:  # (its arrays are slices of buffers sized by the step budget: not kept)
-        return WalkResult(*(np.array(getattr(parts[0], f)) for f in WalkResult.__dataclass_fields__))
-    return WalkResult.concat(parts)
+        done = [job(c) for c in range(len(spans))]
+    result = out.closed_up([(first_v[c], first_h[c], nv, nh) for c, (nv, nh, _) in enumerate(done)], discs)
+    rest = [np.arange(spans[c][0] + stop, spans[c][1]) for c, (_, _, stop) in enumerate(done)]
+    rest = np.concatenate(rest)
+    if not len(rest):
+        return result
+    # a region too small (cells with many vertices): the rest of its discs on their own,
+    # at last with their whole step budget
+    more = walk(sites, discs[rest], candidates[rest], hull_mode, steps[rest], sectors, far, whole=True)
+    return WalkResult.concat([result, more])
+
+
+ROWS_PER_CELL = 8  # a region's vertex rows per cell (6 on average: three cells find each of 2 N vertices)
+
+
+class _Rows:
+    """The walk's output buffers (vertex rows, hull rows, failed flags)."""
+
+    def __init__(self, nv, nh, m):
+        self.v_sites, self.v_x, self.v_t = np.empty((nv, 3), np.int64), np.empty((nv, 2)), np.empty(nv)
+        self.v_tie = np.empty(nv, np.bool_)
+        self.h_sites, self.h_angle, self.h_kind = np.empty((nh, 2), np.int64), np.empty(nh), np.empty(nh, np.int8)
+        self.failed = np.zeros(m, np.bool_)
+
+    def closed_up(self, used, discs) -> "WalkResult":
+        """The rows of each region (start_v, start_h, nv, nh), moved down to follow each other."""
+        at_v = at_h = 0
+        for v0, h0, nv, nh in used:
+            for x in (self.v_sites, self.v_x, self.v_t, self.v_tie):
+                if v0 != at_v:
+                    x[at_v:at_v + nv] = x[v0:v0 + nv]  # (overlapping downwards: numpy copies right)
+            for x in (self.h_sites, self.h_angle, self.h_kind):
+                if h0 != at_h:
+                    x[at_h:at_h + nh] = x[h0:h0 + nh]
+            at_v, at_h = at_v + nv, at_h + nh
+        return WalkResult(self.v_sites[:at_v], self.v_x[:at_v], self.v_t[:at_v], self.v_tie[:at_v],
+                          self.h_sites[:at_h], self.h_angle[:at_h], self.h_kind[:at_h], discs[self.failed])
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -213,34 +263,29 @@ def _ahead(angle, start):
     return (angle - start + ANGLE_TOL) % TWO_PI - ANGLE_TOL
 
 
-def _walk_chunk(sites, discs, cand, sectors, steps, far):
+def _walk_chunk(sites, discs, cand, sectors, steps, far, out, v0, v1, h0, h1, first):
+    """Walk a chunk into its regions of ``out`` (rows v0:v1, h0:h1; failed flags from
+    ``first``): (vertex rows, hull rows, discs walked; the rest did not fit)."""
     m = len(cand)
     if sectors is not None:
         sec = tuple(np.ascontiguousarray(x[discs]) for x in (sectors.start, sectors.end, sectors.prev, sectors.next))
     else:
         sec = (np.full((m, 1), np.inf),) * 2 + (np.full((m, 1), -1, np.int64),) * 2
-    out = _walk_rows(sites.centres, sites.radii, sites.normals, np.asarray(sites.offsets, float), sites.n_discs,
-                     np.asarray(discs, np.int64), np.ascontiguousarray(cand, np.int64), sectors is not None,
-                     *sec, np.asarray(far, np.bool_), np.ascontiguousarray(steps))
-    vs, vx, vt, vtie, hs, ha, hk, failed = out
-    return WalkResult(vs, vx, vt, vtie, hs, ha, hk, discs[failed])
+    return _walk_rows(sites.centres, sites.radii, sites.normals, np.asarray(sites.offsets, float), sites.n_discs,
+                      np.asarray(discs, np.int64), np.ascontiguousarray(cand, np.int64), sectors is not None,
+                      *sec, np.asarray(far, np.bool_), np.ascontiguousarray(steps),
+                      out.v_sites[v0:v1], out.v_x[v0:v1], out.v_t[v0:v1], out.v_tie[v0:v1],
+                      out.h_sites[h0:h1], out.h_angle[h0:h1], out.h_kind[h0:h1], out.failed[first:first + m])
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode, sec_s, sec_e, sec_p, sec_q,
-              far, steps):
+              far, steps, v_sites, v_x, v_t, v_tie, h_sites, h_angle, h_kind, failed):
+    """The walks, into the given rows: (vertex rows, hull rows, discs walked). A walk
+    that does not fit is undone, and the discs from it on are left to the caller."""
     m, kw = cand.shape
     n_sec = sec_s.shape[1]
-    cap_v = steps.sum()
-    cap_h = 2 * cap_v if hull_mode else 0
-    v_sites = np.empty((cap_v, 3), np.int64)
-    v_x = np.empty((cap_v, 2))
-    v_t = np.empty(cap_v)
-    v_tie = np.empty(cap_v, np.bool_)
-    h_sites = np.empty((cap_h, 2), np.int64)
-    h_angle = np.empty(cap_h)
-    h_kind = np.empty(cap_h, np.int8)
-    failed = np.zeros(m, np.bool_)
+    cap_v, cap_h = len(v_t), len(h_angle)
     A = np.empty(kw)
     Bx = np.empty(kw)
     By = np.empty(kw)
@@ -252,6 +297,8 @@ def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode
     nv = 0
     nh = 0
     for r in range(m):
+        if nv + steps[r] > cap_v or (hull_mode and nh + 2 * steps[r] > cap_h):
+            return nv, nh, r  # (a walk makes at most one vertex row and two hull rows a step)
         i = discs[r]
         cx, cy, ri = centres[i, 0], centres[i, 1], radii[i]
         any_valid = False
@@ -466,4 +513,4 @@ def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode
                     done = True
         if not done:
             failed[r] = True
-    return v_sites[:nv], v_x[:nv], v_t[:nv], v_tie[:nv], h_sites[:nh], h_angle[:nh], h_kind[:nh], failed
+    return nv, nh, m
