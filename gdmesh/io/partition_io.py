@@ -6,15 +6,14 @@ archive is written with fixed time stamps, which numpy.savez does not do).
 
 from __future__ import annotations
 
-import io
 import json
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from gdmesh.geometry.sites import SIDE_NAMES
-from gdmesh.io.atomic import atomic_output
+from gdmesh.io.atomic import atomic_output, atomic_path
+from gdmesh.io.npz import write_npz, write_npz_stream
 
 ARRAYS = ("triangle_sites", "triangle_points", "triangle_center", "triangle_radius", "triangle_split",
           "channel_sites", "channel_triangles", "channel_range", "channel_corners", "triangle_channels",
@@ -56,47 +55,17 @@ def partition_document(part, materials=None) -> dict:
             "certificate": part.certificate}
 
 
-def _write_npz(f, arrays: dict) -> None:
-    """An uncompressed .npz, deterministic (fixed member dates), streamed to the file ``f``.
-
-    Integer arrays are written as int32, as scipy.spatial's indices: the partition's size
-    limit (MAX_SITES sites, so at most 3 of them channels and 6 of them channel ends) keeps
-    every index below 2^31. They are converted in slices, with no whole copy."""
-    with zipfile.ZipFile(f, "w", zipfile.ZIP_STORED, allowZip64=True) as zf:
-        for name, value in arrays.items():
-            value = np.asanyarray(value)
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-            with zf.open(info, "w", force_zip64=True) as member:
-                if value.dtype.kind not in "iU":  # written as they are (not in chunks of copies)
-                    value = np.ascontiguousarray(value)
-                    np.lib.format.write_array_header_1_0(member, np.lib.format.header_data_from_array_1_0(value))
-                    member.write(memoryview(value.reshape(-1)).cast("B"))
-                    continue
-                if value.dtype.kind != "i":
-                    np.lib.format.write_array(member, value, allow_pickle=False)
-                    continue
-                header = {"descr": np.lib.format.dtype_to_descr(np.dtype(np.int32)), "fortran_order": False,
-                          "shape": value.shape}
-                np.lib.format.write_array_header_1_0(member, header)
-                flat = np.ascontiguousarray(value).reshape(-1)
-                for start in range(0, len(flat), 1 << 22):
-                    part = flat[start:start + (1 << 22)]
-                    if len(part) and not (-2**31 <= part.min() and part.max() < 2**31):
-                        raise ValueError(f"{name}: an index does not fit in int32")
-                    member.write(part.astype(np.int32).tobytes())
-
-
 def write_partition(part, path: str, fmt: str | None = None, materials=None) -> None:
     """Write atomically as JSON or NPZ (from ``fmt`` or the suffix; stdout: JSON)."""
     fmt = (fmt or Path(path).suffix.lstrip(".") or "json").lower()
     if fmt not in ("npz", "json"):
         raise ValueError(f"unknown partition format {fmt!r} (use .json or .npz)")
+    if fmt == "npz" and path != "-":
+        with atomic_path(path) as tmp:
+            write_npz(tmp, partition_arrays(part, materials))
+        return
     with atomic_output(path) as f:
         if fmt == "json":
             f.write((json.dumps(partition_document(part, materials), separators=(",", ":")) + "\n").encode())
-        elif path == "-":  # a pipe cannot seek: the archive is built in memory, the same bytes as a file's
-            buf = io.BytesIO()
-            _write_npz(buf, partition_arrays(part, materials))
-            f.write(buf.getvalue())
-        else:
-            _write_npz(f, partition_arrays(part, materials))
+        else:  # (written forward: a pipe takes the same bytes as a file)
+            write_npz_stream(f, partition_arrays(part, materials))
