@@ -1239,7 +1239,9 @@ def test_nearest_discs_from_the_grid_against_brute_force(layout):
         assert np.allclose(np.sort(d_all[discs[:, None], idx], axis=1), brute, rtol=0, atol=1e-12)
         assert np.allclose(dist, brute[:, -1], rtol=0, atol=1e-12)
         assert all(len(set(row)) == k for row in idx.tolist())
-    ok = _grid_nearest(near.sites.centres, np.arange(len(c)), 10, 2, near.grid)[2]
+    m = len(c)
+    ok = np.empty(m, bool)
+    _grid_nearest(near.sites.centres, np.arange(m), 10, 2, near.grid, np.empty((m, 10), np.int64), np.empty(m), ok)
     assert ok.any() and (layout == "clustered") <= (~ok).any()  # the grid answers; the KD-tree too where needed
 
 

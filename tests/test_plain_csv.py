@@ -53,7 +53,7 @@ def test_random_doubles_in_many_spellings():
 def test_split_across_threads_agrees_with_loadtxt(monkeypatch):
     """A body larger than a part is cut at newlines and parsed on every core."""
     monkeypatch.setattr(plain_csv, "_PART", 4096)
-    monkeypatch.setattr(plain_csv.os, "cpu_count", lambda: 5)  # five parts on any machine
+    monkeypatch.setattr(plain_csv, "cores", lambda: 5)  # five parts on any machine
     rng = np.random.default_rng(5)
     values = rng.uniform(-1e3, 1e3, (20000, 3))
     lines = [f"{a!r},{b!r},{c!r}" for a, b, c in values.tolist()]

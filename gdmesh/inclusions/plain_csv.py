@@ -12,12 +12,12 @@ numbers, or the same error message.
 
 from __future__ import annotations
 
-import os
 import sys
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numba import njit, types
+
+from gdmesh.cores import cores, on_cores
 
 # resolved by name when the kernel is linked (so the compiled cache stays valid)
 _strtod = types.ExternalFunction("strtod", types.float64(types.voidptr, types.voidptr))
@@ -36,7 +36,7 @@ def plain_rows(raw: bytes, start: int, ncols: int):
         return None
     data = np.frombuffer(raw, np.uint8)
     n = len(raw)
-    parts = min(os.cpu_count() or 1, max(1, (n - start) // _PART))
+    parts = min(cores(), max(1, (n - start) // _PART))
     cuts = [start]
     for k in range(1, parts):  # parts end after a newline
         cut = raw.find(b"\n", max(cuts[-1], start + (n - start) * k // parts))
@@ -44,9 +44,8 @@ def plain_rows(raw: bytes, start: int, ncols: int):
             cuts.append(cut + 1)
     cuts.append(n)
     spans = [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a] or [(n, n)]
-    # one output, each part's rows from the count of lines before it; allocated here, not
-    # in the threads: memory a thread allocates stays in its arena (the 10^6 partition's
-    # peak grew by 200 MB that way), and so do the text copies (no body is made)
+    # one output, each part's rows from the count of lines before it (no text copies: with
+    # them, or outputs made in the threads, the 10^6 partition's peak grew by 200 MB)
     first = np.cumsum([0] + [raw.count(b"\n", a, b) for a, b in spans])
     values = np.empty((first[-1] + 1, ncols))
 
@@ -54,11 +53,7 @@ def plain_rows(raw: bytes, start: int, ncols: int):
         last = k == len(spans) - 1  # (its last line may have no newline)
         return _parse(data, spans[k][0], spans[k][1], values[first[k]:first[k + 1] + last])
 
-    if len(spans) == 1:
-        rows = [parse(0)]
-    else:
-        with ThreadPoolExecutor(len(spans)) as pool:  # the scan releases the GIL
-            rows = list(pool.map(parse, range(len(spans))))
+    rows = on_cores(parse, range(len(spans)))
     if min(rows) < 0:
         return None
     end = rows[0]

@@ -21,6 +21,7 @@ import logging
 import numpy as np
 from numba import njit
 
+from gdmesh.cores import cores, on_cores, row_spans
 from gdmesh.errors import CertificateError, InputError
 from gdmesh.geometry.grid import bucket_grid, cell_of
 from gdmesh.geometry.hull import disc_hull
@@ -102,19 +103,22 @@ def _relabel(part, label, sites) -> Partition:
     _renumber(part.channel_triangles, t_new)
     _renumber(tch, c_new)
     del ts, pts, tch
-    # each array's rows gathered, two columns at a time, into one scratch buffer and copied
-    # back: new gathered arrays were 0.6 GB of fresh pages (1.3-2.2 s at 10^6), one scratch
-    # of the widest array 0.2 GB (0.5 s), cycles in place chain their cache misses (+2.5 s)
-    arrays = [(c_order, [cs, part.channel_triangles, part.channel_range, part.channel_corners]),
-              (t_order, [part.triangle_sites, part.triangle_points, part.triangle_center, part.triangle_radius,
-                         part.triangle_split, part.triangle_channels])]
-    scratch = np.empty(2 * max(len(c_order), len(t_order)), np.int64)
-    for order, group in arrays:
+    # each array's rows gathered, two columns at a time, into a scratch buffer and copied
+    # back, on every core: new gathered arrays were 0.6 GB of fresh pages (1.3-2.2 s at
+    # 10^6), one scratch of the widest array 0.2 GB (0.5 s), cycles in place chain their
+    # cache misses (+2.5 s)
+    families = ((c_order, (cs, part.channel_triangles, part.channel_range, part.channel_corners)),
+                (t_order, (part.triangle_sites, part.triangle_points, part.triangle_center, part.triangle_radius,
+                           part.triangle_split, part.triangle_channels)))
+    blocks = []
+    for order, group in families:
         for a in group if len(order) else ():
             rows = a.reshape(len(order), -1).view(np.int64)  # (every partition array has 8-byte items)
-            for k in range(0, rows.shape[1], 2):
-                _permute_rows(rows[:, k:k + 2], order, scratch[:2 * len(order)].reshape(-1, 2))
-    del scratch, arrays
+            blocks += [(rows[:, k:k + 2], order) for k in range(0, rows.shape[1], 2)]
+    workers = max(1, min(cores(), len(blocks)))
+    scratch = [np.empty((max(len(c_order), len(t_order)), 2), np.int64) for _ in range(workers)]
+    on_cores(_permute_blocks, [(blocks[w::workers], scratch[w]) for w in range(workers)])
+    del scratch, blocks
     indptr, site_ch = site_channel_lists(cs, v)
     part.sites, part.site_channels_indptr, part.site_channels = sites, indptr, site_ch
     part.split_sites = label[part.split_sites]
@@ -132,6 +136,12 @@ def _relabel_rotate(ts, pts, tch, label):
             x[t, 0], x[t, 1], x[t, 2] = x[t, r], x[t, (r + 1) % 3], x[t, (r + 2) % 3]
         for k in range(2):
             pts[t, 0, k], pts[t, 1, k], pts[t, 2, k] = pts[t, r, k], pts[t, (r + 1) % 3, k], pts[t, (r + 2) % 3, k]
+
+
+def _permute_blocks(work):
+    blocks, scratch = work
+    for x, order in blocks:
+        _permute_rows(x, order, scratch)
 
 
 @njit(cache=True, nogil=True)
@@ -197,22 +207,32 @@ class _Neighbours:
         """The k nearest other discs of each disc (by centre), and the distance of the k-th (k >= 1)."""
         assert k >= 1
         ring = 2 if k <= 12 else int(np.ceil(np.sqrt(k / np.pi))) + 1
-        idx, dist, ok = _grid_nearest(self.sites.centres, discs, k, ring, self.grid)
+        idx, dist, ok = np.empty((len(discs), k), np.int64), np.empty(len(discs)), np.empty(len(discs), np.bool_)
+        on_cores(lambda span: _grid_nearest(self.sites.centres, discs[span[0]:span[1]], k, ring, self.grid,
+                                            *(x[span[0]:span[1]] for x in (idx, dist, ok))), row_spans(len(discs)))
         rest = np.flatnonzero(~ok)
+        while len(rest) and ring < WIDEST_RING:  # a few discs in a sparse spot: a wider block first
+            ring *= 2  # (at 10^6, 660 of them built a 0.3 s KD-tree)
+            part = discs[rest]
+            more = np.empty((len(rest), k), np.int64), np.empty(len(rest)), np.empty(len(rest), np.bool_)
+            _grid_nearest(self.sites.centres, part, k, ring, self.grid, *more)
+            idx[rest[more[2]]], dist[rest[more[2]]] = more[0][more[2]], more[1][more[2]]
+            rest = rest[~more[2]]
         if len(rest):
             d, i = self.tree.query(self.sites.centres[discs[rest]], k + 1, workers=-1)
             idx[rest], dist[rest] = i[:, 1:], d[:, -1]
         return idx, dist
 
 
+WIDEST_RING = 16  # a block of 33 x 33 cells at most; beyond, the KD-tree
+
+
 @njit(cache=True, nogil=True)
-def _grid_nearest(centres, discs, k, ring, grid):
+def _grid_nearest(centres, discs, k, ring, grid, idx, dist, ok):
     """The k nearest (by centre; ties either way) from the cells up to ``ring`` away from
     each disc's, where the k-th is nearer than every cell outside them (``ok``)."""
     m = len(discs)
-    idx = np.empty((m, k), np.int64)
-    dist = np.empty(m)
-    ok = np.zeros(m, np.bool_)
+    ok[:] = False
     best_d = np.empty(k)
     best_i = np.empty(k, np.int64)
     for r in range(m):
@@ -295,27 +315,37 @@ def _with_sides(cand, discs, bound, centres, radii, normals, offsets, n):
 def _walk_compact(sites, discs, cand, sectors, far=None):
     """Walk rows with their candidates first, each with a step budget for its own number
     of them (``sectors``: the hull's, in hull mode; None in a box; ``far``: see walk)."""
-    cand, width = _valid_first(np.ascontiguousarray(cand, np.int64))
+    cand = np.ascontiguousarray(cand, np.int64)
+    width = _row_widths(cand)
+    out = np.empty((len(cand), max(int(width.max(initial=0)), 1)), np.int64)
+    on_cores(lambda span: _valid_first(cand[span[0]:span[1]], width[span[0]:span[1]], out[span[0]:span[1]]),
+             row_spans(len(cand)))
+    cand = out
     return walk(sites, discs, cand, sectors is not None, max_steps=2 * width + 16, sectors=sectors, far=far)
 
 
 @njit(cache=True, nogil=True)
-def _valid_first(cand):
-    """Each row's candidates in decreasing order (-1 padding last), trimmed to the widest
-    row (at least one column), and each row's number of candidates."""
-    m, k = cand.shape
-    width = np.zeros(m, np.int64)
-    for r in range(m):
-        for c in range(k):
+def _row_widths(cand):
+    """Each row's number of candidates (not -1)."""
+    width = np.zeros(len(cand), np.int64)
+    for r in range(len(cand)):
+        for c in range(cand.shape[1]):
             width[r] += cand[r, c] >= 0
-    out = np.full((m, max(width.max() if m else 0, 1)), -1, np.int64)
+    return width
+
+
+@njit(cache=True, nogil=True)
+def _valid_first(cand, width, out):
+    """Each row's candidates in decreasing order, -1 padding last, into ``out`` (as
+    wide as the widest row, at least one column)."""
+    k = cand.shape[1]
+    out[:] = -1
     row = np.empty(k, np.int64)
-    for r in range(m):
+    for r in range(len(cand)):
         row[:] = cand[r]
         row.sort()
         for c in range(width[r]):
             out[r, c] = row[k - 1 - c]
-    return out, width
 
 
 def _ball_groups(tree, sites, discs, reach, extra, budget=1 << 22):

@@ -33,13 +33,12 @@ Each cell is one compiled loop (numba); the cells run in chunks on every core.
 from __future__ import annotations
 
 import math
-import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
+from gdmesh.cores import cores, on_cores
 from gdmesh.geometry.hull import ANGLE_TOL as HULL_ANGLE_TOL
 
 TWO_PI = 2.0 * np.pi
@@ -188,8 +187,7 @@ def walk(sites, discs, candidates, hull_mode: bool, max_steps=None,
         sectors = HullSectors.from_hull(disc_hull(sites.centres, sites.radii), sites.n_discs)
     # a few chunks per core: each is a compiled loop that holds no GIL (small chunks cost
     # more in their output buffers' fresh pages than they gain)
-    workers = os.cpu_count() or 1
-    chunk = max(1 << 12, -(-len(discs) // (4 * workers)))
+    chunk = max(1 << 12, -(-len(discs) // (4 * cores())))
     starts = range(0, max(len(discs), 1), chunk)
     far = np.zeros(sites.n_discs, bool) if far is None else far
     steps = np.broadcast_to(np.asarray(2 * candidates.shape[1] + 8 if max_steps is None else max_steps, np.int64),
@@ -212,12 +210,7 @@ def walk(sites, discs, candidates, hull_mode: bool, max_steps=None,
         return _walk_chunk(sites, discs[a:b], candidates[a:b], sectors if hull_mode else None, steps[a:b],
                            far[discs[a:b]], out, first_v[c], first_v[c + 1], first_h[c], first_h[c + 1], a)
 
-    workers = min(workers, len(spans))
-    if workers > 1:
-        with ThreadPoolExecutor(workers) as pool:
-            done = list(pool.map(job, range(len(spans))))
-    else:
-        done = [job(c) for c in range(len(spans))]
+    done = on_cores(job, range(len(spans)))
     result = out.closed_up([(first_v[c], first_h[c], nv, nh) for c, (nv, nh, _) in enumerate(done)], discs)
     rest = [np.arange(spans[c][0] + stop, spans[c][1]) for c, (_, _, stop) in enumerate(done)]
     rest = np.concatenate(rest)
