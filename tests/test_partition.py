@@ -947,7 +947,7 @@ def test_fast_completeness_gives_the_exact_partition(monkeypatch, n, seed, mode)
         raise AssertionError("the fast rounds fell back on the exact ball round")
 
     with monkeypatch.context() as mp:
-        mp.setattr(B, "_ball_groups", no_ball_round)
+        mp.setattr(B, "_ball_candidates", no_ball_round)
         fast = B._build(c, r, box, True, fast=True)
     _same_partition(fast, exact)
     check_structure(fast, c, r, box)
@@ -1048,7 +1048,9 @@ def test_envelope_conflicts_keep_every_true_neighbour(mode):
     events = B._Events()
     events.replace(np.ones(n, bool), walk(sites, np.arange(n), few, hull_mode=box is None))
     every = np.array([[m for m in range(sites.n_sites) if m != d] for d in range(n)])
-    (rows, cut), = B._envelope_conflicts(sites, events, np.arange(n), [(np.arange(n), every)], np.full((n, 0), -1))
+    lists = [np.arange(sites.n_sites)] * n  # (each with the disc itself: it is never kept)
+    cut = B._pad(B._envelope_conflicts(sites, events, np.arange(n), lists, np.full((n, 0), -1)))
+    assert not (cut == np.arange(n)[:, None]).any()
     assert np.mean((cut >= 0).sum(axis=1)) < every.shape[1] / 3  # it does cut
     full = walk(sites, np.arange(n), every, hull_mode=box is None)
     again = walk(sites, np.arange(n), cut, hull_mode=box is None)
@@ -1299,6 +1301,45 @@ def test_walk_rows_beyond_their_region_are_walked_again(monkeypatch, box):
     for name in ARRAYS + ("triangle_neighbors",):
         assert np.array_equal(getattr(got, name), getattr(ref, name)), name
     assert got.certificate == ref.certificate
+
+
+def test_first_round_index_finds_the_rows_a_scan_finds():
+    """After INDEXED_ROUNDS rounds the first round's rows are found by a site index, not a
+    scan: the same rows for any marked sites (finders only, or any of a row's three)."""
+    import gdmesh.partition.build as B
+    from gdmesh.partition.walk import WalkResult
+
+    rng = np.random.default_rng(12)
+    n, m = 300, 5000
+    vs = rng.integers(0, n + 4, (m, 3))
+    none = WalkResult.empty()
+    part = WalkResult(vs, rng.random((m, 2)), rng.random(m), rng.random(m) < 0.1, none.hull_sites, none.hull_angle,
+                      none.hull_kind, none.failed_discs)
+    index = B._FirstRows(part, n)
+    assert np.array_equal(index.ties, np.flatnonzero(part.vertex_tie))
+    for size in (0, 1, 7, 150):
+        sites = rng.choice(n + 4, size, replace=False)
+        mark = np.zeros(n + 4, bool)
+        mark[sites] = True
+        assert np.array_equal(index.rows(sites), B._rows_with(vs, mark))
+        assert np.array_equal(index.rows(sites, finders=True), np.flatnonzero(mark[vs[:, 0]]))
+
+
+@pytest.mark.parametrize("box", [Box(0.0, 0.0, 1.0, 1.0), None], ids=["box", "hull"])
+def test_rounds_give_the_same_partition_with_the_first_round_indexed(monkeypatch, box):
+    import gdmesh.partition.build as B
+
+    centres, radii = jittered_lattice(np.random.default_rng(10), 40)
+    monkeypatch.setattr(B, "INDEXED_ROUNDS", 10**6)
+    scanned = build_partition(centres, radii, box)
+    monkeypatch.setattr(B, "INDEXED_ROUNDS", 1)
+    built = []
+    real = B._FirstRows
+    monkeypatch.setattr(B, "_FirstRows", lambda *a: built.append(1) or real(*a))
+    indexed = build_partition(centres, radii, box)
+    assert built
+    for name in ARRAYS:
+        assert np.array_equal(getattr(indexed, name), getattr(scanned, name)), name
 
 
 def test_compiled_caches_are_cleared_when_any_source_changes(tmp_path):

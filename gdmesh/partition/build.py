@@ -23,7 +23,7 @@ from numba import njit
 
 from gdmesh.cores import cores, on_cores, row_spans
 from gdmesh.errors import CertificateError, InputError
-from gdmesh.geometry.grid import bucket_grid, cell_of
+from gdmesh.geometry.grid import bucket_grid, cell_of, counting_index
 from gdmesh.geometry.hull import disc_hull
 from gdmesh.geometry.sites import Sites, spatial_order
 from gdmesh.partition.assemble import (MAX_SITES, assemble_channels, assemble_triangles, canonical_triples, close_clusters,
@@ -348,18 +348,27 @@ def _valid_first(cand, width, out):
             out[r, c] = row[k - 1 - c]
 
 
-def _ball_groups(tree, sites, discs, reach, extra, budget=1 << 22):
-    """Every disc whose surface gap to each of ``discs`` is below twice its reach
-    (exact), as (rows, candidates) groups of similar width, so that a few cells
-    with a huge reach do not pad everyone's candidate array."""
+def _ball_candidates(tree, sites, discs, reach, chunk=1 << 12):
+    """Every disc whose surface gap to each of ``discs`` is below twice its reach (exact),
+    as a list per disc; it may hold the disc itself. Where the ball holds the whole data
+    (a far hull vertex's cell) the list is one shared array of every disc: no query, no copy."""
     radius = sites.radii[discs] + 2 * reach * (1 + 1e-9) + sites.radii.max() + 1e-9 * sites.scale
-    # a ball around the whole data (a far hull vertex's cell) holds every disc: no query, no list
     lo, hi = sites.centres.min(axis=0), sites.centres.max(axis=0)
     gap = np.maximum(np.abs(sites.centres[discs] - lo), np.abs(hi - sites.centres[discs]))
     every = np.hypot(gap[:, 0], gap[:, 1]) * (1 + 1e-12) < radius
-    size = np.full(len(discs), sites.n_discs)
-    if not every.all():
-        size[~every] = tree.query_ball_point(sites.centres[discs[~every]], radius[~every], return_length=True)
+    lists = [np.arange(sites.n_discs)] * len(discs)
+    ask = np.flatnonzero(~every)
+    for start in range(0, len(ask), chunk):
+        rows = ask[start:start + chunk]
+        for r, near in zip(rows, tree.query_ball_point(sites.centres[discs[rows]], radius[rows])):
+            lists[r] = np.asarray(near, np.int64)
+    return lists
+
+
+def _padded_groups(lists, budget=1 << 22):
+    """Candidate lists as (rows, padded candidates) groups of similar width, each of at
+    most ``budget`` entries where it can, so that a few long lists do not pad every row."""
+    size = np.array([len(x) for x in lists], np.int64)
     order = np.argsort(size, kind="stable")
     groups, start = [], 0
     while start < len(order):
@@ -367,11 +376,7 @@ def _ball_groups(tree, sites, discs, reach, extra, budget=1 << 22):
         while stop < len(order) and (stop - start + 1) * size[order[stop]] <= budget:
             stop += 1
         rows = order[start:stop]
-        ask = rows[~every[rows]]
-        near = iter(tree.query_ball_point(sites.centres[discs[ask]], radius[ask]))  # one group at a time: memory
-        lists = [np.asarray(np.arange(sites.n_discs) if every[r] else next(near), np.int64) for r in rows]
-        lists = [nb[nb != d] for nb, d in zip(lists, discs[rows])]
-        groups.append((rows, np.concatenate([_pad(lists), extra[discs[rows]]], axis=1)))
+        groups.append((rows, _pad([lists[r] for r in rows], max(int(size[rows].max()), 1))))
         start = stop
     return groups
 
@@ -413,8 +418,8 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
         round_ += 1
         tier = rounds[round_]
         if tier is None:
-            groups, bound = _ball_groups(near.tree, sites, todo, reach_all[todo], extra), np.full(len(todo), np.inf)
-            groups = _envelope_conflicts(sites, events, todo, groups, extra)
+            ball = _ball_candidates(near.tree, sites, todo, reach_all[todo])
+            groups, bound = _padded_groups(_envelope_conflicts(sites, events, todo, ball, extra)), np.full(len(todo), np.inf)
         else:
             cand, bound = _candidates(near, sites, todo, tier, extra)
             groups = [(np.arange(len(todo)), cand)]
@@ -474,13 +479,14 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
     raise CertificateError("the boundary walks did not settle (inconsistent vertices remain)")
 
 
-def _envelope_conflicts(sites, events, todo, groups, extra):
-    """The exact round's candidates (every disc within twice the cell's reach), cut to
-    those that matter: the sites of the cell's current boundary, and those whose sinusoid
-    rises above its current envelope somewhere (to a relative 1e-9). Exact: the current
-    cell holds the true one, so a site of the true boundary not on the current one is
-    above the current envelope where it borders, or ties with it. A cell whose walk did
-    not close keeps them all; the extra columns (hull neighbours, box sides) stay."""
+def _envelope_conflicts(sites, events, todo, lists, extra):
+    """The exact round's candidates of each of ``todo`` (``lists``: every disc within twice
+    the cell's reach), cut to those that matter: the sites of the cell's current boundary,
+    and those whose sinusoid rises above its current envelope somewhere (to a relative
+    1e-9). Exact: the current cell holds the true one, so a site of the true boundary not
+    on the current one is above the current envelope where it borders, or ties with it. A
+    cell whose walk did not close keeps them all; the extra columns (hull neighbours, box
+    sides) stay. On every core (the lists of far cells are every disc)."""
     n = sites.n_discs
     mine = np.zeros(n, bool)
     mine[todo] = True
@@ -497,37 +503,28 @@ def _envelope_conflicts(sites, events, todo, groups, extra):
     disc, ang, after = disc[o], ang[o], after[o]
     lo = np.searchsorted(disc, todo)
     hi = np.searchsorted(disc, todo, side="right")
-    out = []
-    for rows, cand in groups:
-        kept = []
-        for r, c in zip(rows, cand):
-            d = int(todo[r])
-            c = c[c >= 0]
-            if failed[d] or hi[r] == lo[r]:
-                kept.append(c)
-                continue
-            s0, site = ang[lo[r]:hi[r]], after[lo[r]:hi[r]]
-            hit = _rises_above(sites.centres, sites.radii, sites.normals, sites.offsets, n, d, c, s0,
-                               np.r_[s0[1:], s0[0] + TWO_PI], site)
-            kept.append(np.union1d(np.union1d(c[hit], site[site >= 0]), extra[d][extra[d] >= 0]))
-        out.append((rows, _pad(kept)))
-    return out
+    hits = [np.zeros(len(c), np.bool_) for c in lists]  # (made here, not in the threads)
+
+    def judge(r):
+        d = int(todo[r])
+        own = extra[d][extra[d] >= 0]
+        if failed[d] or hi[r] == lo[r]:
+            return np.union1d(lists[r][lists[r] != d], own)
+        s0, site = ang[lo[r]:hi[r]], after[lo[r]:hi[r]]
+        _rises_above(sites.centres, sites.radii, sites.normals, sites.offsets, n, d, lists[r], s0,
+                     np.r_[s0[1:], s0[0] + TWO_PI], site, hits[r])
+        return np.union1d(np.union1d(lists[r][hits[r]], site[site >= 0]), own)
+
+    return on_cores(judge, range(len(todo)))
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _rises_above(centres, radii, normals, offsets, n, d, cand, s0, s1, after):
-    """Which candidates' sinusoids (seen from disc d) rise above the envelope whose
-    piece e runs from s0[e] to s1[e] on the sinusoid of site after[e] (-1: unbounded,
-    1/rho = 0), to a relative 1e-9. Pieces of more than pi are halved: on at most pi
-    a sinusoid's extremes are at the ends or at its crest."""
+def _rises_above(centres, radii, normals, offsets, n, d, cand, s0, s1, after, hit):
+    """Which candidates' sinusoids (seen from disc d; d itself is none) rise above the
+    envelope whose piece e runs from s0[e] to s1[e] on the sinusoid of site after[e]
+    (-1: unbounded, 1/rho = 0), to a relative 1e-9, into ``hit``. Pieces of more than pi
+    are halved: on at most pi a sinusoid's extremes are at the ends or at its crest."""
     m = len(cand)
-    am, bmx, bmy = np.empty(m), np.empty(m), np.empty(m)
-    size_m, top_m = np.empty(m), np.empty(m)
-    for k in range(m):
-        am[k], bmx[k], bmy[k] = sinusoid(centres, radii, normals, offsets, n, d, cand[k])
-        nb = np.hypot(bmx[k], bmy[k])
-        size_m[k] = abs(am[k]) + nb  # the scale of 1/rho, for the margin
-        top_m[k] = am[k] + nb  # the sinusoid's highest value
     # the pieces: (ends, the envelope's sinusoid, its lowest value on the piece)
     pieces = []
     for e in range(len(s0)):
@@ -545,19 +542,23 @@ def _rises_above(centres, radii, normals, offsets, n, d, cand, s0, s1, after):
             if u1x * -bjy - u1y * -bjx >= 0 and -bjx * u2y - -bjy * u2x >= 0:
                 low = aj - np.hypot(bjx, bjy)
             pieces.append((u1x, u1y, u2x, u2y, aj, bjx, bjy, abs(aj) + np.hypot(bjx, bjy), low))
-    hit = np.zeros(m, np.bool_)
     for k in range(m):
+        hit[k] = False
+        if cand[k] == d:
+            continue
+        am, bmx, bmy = sinusoid(centres, radii, normals, offsets, n, d, cand[k])
+        nb = np.hypot(bmx, bmy)
+        size_m, top_m = abs(am) + nb, am + nb  # the scale of 1/rho (for the margin); the highest value
         for u1x, u1y, u2x, u2y, aj, bjx, bjy, size_j, low in pieces:
-            if top_m[k] - low < -1e-9 * (size_m[k] + size_j):
+            if top_m - low < -1e-9 * (size_m + size_j):
                 continue
-            dbx, dby, da = bmx[k] - bjx, bmy[k] - bjy, am[k] - aj
+            dbx, dby, da = bmx - bjx, bmy - bjy, am - aj
             high = max(da + dbx * u1x + dby * u1y, da + dbx * u2x + dby * u2y)
             if u1x * dby - u1y * dbx >= 0 and dbx * u2y - dby * u2x >= 0:  # the crest is on the piece
                 high = da + np.hypot(dbx, dby)
-            if high >= -1e-9 * (size_m[k] + size_j):
+            if high >= -1e-9 * (size_m + size_j):
                 hit[k] = True
                 break
-    return hit
 
 
 class _Events:
@@ -567,11 +568,17 @@ class _Events:
 
     def __init__(self):
         self.parts, self.live = [], []  # WalkResult; (vertex, hull, failed) masks
+        self.first = None  # the first round's rows by site, once there are many rounds (_FirstRows)
 
     def replace(self, redo, new: WalkResult) -> None:
         """``new`` holds the events of the discs ``redo`` (a bool per disc) from now on."""
-        for p, (lv, lh, lf) in zip(self.parts, self.live):
-            lv &= ~redo[p.vertex_sites[:, 0]]
+        if self.first is None and len(self.parts) >= INDEXED_ROUNDS:
+            self.first = _FirstRows(self.parts[0], len(redo))
+        for q, (p, (lv, lh, lf)) in enumerate(zip(self.parts, self.live)):
+            if q == 0 and self.first is not None:
+                lv[self.first.rows(np.flatnonzero(redo), finders=True)] = False
+            else:
+                lv &= ~redo[p.vertex_sites[:, 0]]
             lh &= ~redo[p.hull_sites[:, 0]]
             lf &= ~redo[p.failed_discs]
         self.parts.append(new)
@@ -597,14 +604,18 @@ class _Events:
         if focus is not None:
             mark = np.zeros(v, bool)
             mark[focus] = True
-            ties = np.concatenate([p.vertex_sites[lv & p.vertex_tie] for p, (lv, _, _) in zip(self.parts, self.live)])
+            ties = np.concatenate([p.vertex_sites[lv & p.vertex_tie] if q or self.first is None else
+                                   p.vertex_sites[self.first.ties[lv[self.first.ties]]]
+                                   for q, (p, (lv, _, _)) in enumerate(zip(self.parts, self.live))])
             while True:
                 grow = ties[mark[ties].any(axis=1)].reshape(-1)
                 grow = grow[~mark[grow]]
                 if not len(grow):
                     break
                 mark[grow] = True
-            keep = [(lambda at: at[k[at]])(_rows_with(p.vertex_sites, mark)) for p, k in zip(self.parts, keep)]
+            keep = [(lambda at: at[k[at]])(self.first.rows(np.flatnonzero(mark)) if q == 0 and self.first is not None
+                                           else _rows_with(p.vertex_sites, mark))
+                    for q, (p, k) in enumerate(zip(self.parts, keep))]
         whole = lambda k: k.dtype == bool and k.all()  # noqa: E731  (a part left whole is not copied)
         return WalkResult.concat([
             p if whole(k) and whole(lh) and whole(lf) else
@@ -612,6 +623,40 @@ class _Events:
                          (p.vertex_sites[k], p.vertex_x[k], p.vertex_t[k], p.vertex_tie[k])),
                        p.hull_sites[lh], p.hull_angle[lh], p.hull_kind[lh], p.failed_discs[lf])
             for p, k, lh, lf in zip(self.parts, keep, live_h, live_f)])
+
+
+INDEXED_ROUNDS = 3  # rounds after which the first round's rows are indexed by site (hull mode: ~20 rounds)
+
+
+class _FirstRows:
+    """The first round's vertex rows by site (each row under its three sites), and its
+    tie rows: later rounds redo a few cells, and finding their rows in the first round's
+    millions took 50 ms a round (int32 entries: 72 MB at 10^6)."""
+
+    def __init__(self, part, n):
+        self.indptr, self.entries = counting_index(part.vertex_sites.reshape(-1), int(part.vertex_sites.max(initial=n)) + 1,
+                                                   np.int32)
+        self.ties = np.flatnonzero(part.vertex_tie)
+
+    def rows(self, sites, finders=False):
+        """The rows (increasing) with one of ``sites``; ``finders``: only those they found."""
+        sites = sites[sites < len(self.indptr) - 1]
+        return _indexed_rows(self.indptr, self.entries, sites, finders)
+
+
+@njit(cache=True, nogil=True)
+def _indexed_rows(indptr, entries, sites, finders):
+    count = 0
+    for s in sites:
+        count += indptr[s + 1] - indptr[s]
+    out = np.empty(count, np.int64)
+    q = 0
+    for s in sites:
+        for e in entries[indptr[s]:indptr[s + 1]]:
+            if not finders or e % 3 == 0:
+                out[q] = e // 3
+                q += 1
+    return np.unique(out[:q])
 
 
 @njit(cache=True, nogil=True)
