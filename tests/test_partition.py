@@ -996,6 +996,8 @@ def test_without_the_circle_test_the_consistency_rounds_still_settle_exactly(mon
 def test_circle_violators_match_brute_force(mode):
     """_circle_violators against every site: walks with only 3 candidates find vertices whose
     circles other discs (and box sides) reach into; each disc gets exactly those sites."""
+    from gdmesh.geometry.grid import bucket_grid
+
     import gdmesh.partition.build as B
     from gdmesh.geometry.sites import Sites
     from gdmesh.partition.walk import walk
@@ -1011,7 +1013,7 @@ def test_circle_violators_match_brute_force(mode):
     if box is not None:
         cand = np.concatenate([cand, np.tile(n + np.arange(4), (n, 1))], axis=1)
     res = walk(sites, np.arange(n), cand, hull_mode=box is None)
-    got = B._circle_violators(tree, sites, res, np.arange(n))
+    got = B._circle_violators(bucket_grid(sites.centres), sites, res, np.arange(n))
     want = {}
     for (i, j, k), x, t in zip(res.vertex_sites, res.vertex_x, res.vertex_t):
         gaps = [(m, site_distance(x, m, c, r, box)) for m in range(sites.n_sites)]
@@ -1245,6 +1247,28 @@ def test_nearest_discs_from_the_grid_against_brute_force(layout):
     ok = np.empty(m, bool)
     _grid_nearest(near.sites.centres, np.arange(m), 10, 2, near.grid, np.empty((m, 10), np.int64), np.empty(m), ok)
     assert ok.any() and (layout == "clustered") <= (~ok).any()  # the grid answers; the KD-tree too where needed
+
+
+@pytest.mark.parametrize("layout", ["lattice", "clustered", "strip"])
+def test_grid_balls_are_kd_tree_balls(layout):
+    """grid_balls (the exact round's and the circle rounds' ball queries) against
+    cKDTree.query_ball_point: the same discs, for small, huge and infinite balls."""
+    from gdmesh.geometry.grid import bucket_grid, grid_balls
+
+    rng = np.random.default_rng(13)
+    if layout == "lattice":
+        c = jittered_lattice(rng, 30)[0]
+    elif layout == "clustered":
+        c = np.concatenate([rng.normal(0, 0.01, (400, 2)), rng.normal(5, 1, (400, 2))])
+    else:
+        c = np.c_[rng.uniform(0, 100, 600), rng.uniform(0, 1e-3, 600)]
+    points = np.concatenate([c[:50] + rng.normal(0, 0.1, (50, 2)), rng.uniform(-50, 150, (10, 2))])
+    reach = np.concatenate([rng.uniform(0, 0.2, 40), rng.uniform(1, 1e3, 19), [np.inf]])
+    indptr, found = grid_balls(c, points, reach, bucket_grid(c))
+    tree = cKDTree(c)
+    for k in range(len(points)):
+        want = np.arange(len(c)) if np.isinf(reach[k]) else np.sort(tree.query_ball_point(points[k], reach[k]))
+        assert np.array_equal(np.sort(found[indptr[k]:indptr[k + 1]]), want), k
 
 
 def test_unchecked_partition_has_an_empty_certificate():

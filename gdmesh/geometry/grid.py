@@ -91,3 +91,37 @@ def window(x, y, reach, grid):
     iy0, iy1 = int(min(max(fy0, 0.0), grid.ny - 1)), int(min(max(fy1, 0.0), grid.ny - 1))
     p = grid.prefix
     return ix0, ix1, iy0, iy1, p[iy1 + 1, ix1 + 1] - p[iy0, ix1 + 1] - p[iy1 + 1, ix0] + p[iy0, ix0]
+
+
+@njit(cache=True, nogil=True)
+def grid_balls(centres, points, reach, grid):
+    """CSR (indptr, indices) of the grid's points (``centres``) within ``reach[k]`` of
+    ``points[k]``, as cKDTree.query_ball_point (distance <= reach); a ball that is not
+    finite holds them all. Counted, then filled: the lists can be long (a far hull
+    vertex's circle holds every disc), and a ball is a window of whole cells."""
+    m = len(points)
+    indptr = np.zeros(m + 1, np.int64)
+    items = np.empty(0, np.int64)
+    for fill in (False, True):
+        if fill:
+            for k in range(m):
+                indptr[k + 1] += indptr[k]
+            items = np.empty(indptr[m], np.int64)
+        for k in range(m):
+            x, y, r = points[k, 0], points[k, 1], reach[k]
+            ix0, ix1, iy0, iy1, count = window(x, y, r, grid)
+            every = count < 0 or not np.isfinite(r)
+            if every:
+                ix0, ix1, iy0, iy1 = 0, grid.nx - 1, 0, grid.ny - 1
+            q = indptr[k]
+            for iy in range(iy0, iy1 + 1):
+                for p in range(grid.start[iy * grid.nx + ix0], grid.start[iy * grid.nx + ix1 + 1]):
+                    j = grid.items[p]
+                    dx, dy = centres[j, 0] - x, centres[j, 1] - y
+                    if every or np.sqrt(dx * dx + dy * dy) <= r:
+                        if fill:
+                            items[q] = j
+                        q += 1
+            if not fill:
+                indptr[k + 1] = q - indptr[k]
+    return indptr, items

@@ -23,7 +23,7 @@ from numba import njit
 
 from gdmesh.cores import cores, on_cores, row_spans
 from gdmesh.errors import CertificateError, InputError
-from gdmesh.geometry.grid import bucket_grid, cell_of, counting_index
+from gdmesh.geometry.grid import bucket_grid, cell_of, counting_index, grid_balls
 from gdmesh.geometry.hull import disc_hull
 from gdmesh.geometry.sites import Sites, spatial_order
 from gdmesh.partition.assemble import (MAX_SITES, assemble_channels, assemble_triangles, canonical_triples, close_clusters,
@@ -187,8 +187,7 @@ def _hull_neighbours(hull, n):
 class _Neighbours:
     """Nearest-disc queries: a bucket grid answers the k nearest where a block of cells
     around the disc holds them (5 x 5 for k <= 12, about 2 (sqrt(k / pi) + 1) wide beyond:
-    on a jittered lattice nearly everywhere), a KD-tree (built on first use) the rest and
-    every ball query."""
+    on a jittered lattice nearly everywhere), a KD-tree (built on first use) the rest."""
 
     def __init__(self, sites):
         self.sites = sites
@@ -348,10 +347,11 @@ def _valid_first(cand, width, out):
             out[r, c] = row[k - 1 - c]
 
 
-def _ball_candidates(tree, sites, discs, reach, chunk=1 << 12):
+def _ball_candidates(grid, sites, discs, reach, chunk=1 << 12):
     """Every disc whose surface gap to each of ``discs`` is below twice its reach (exact),
-    as a list per disc; it may hold the disc itself. Where the ball holds the whole data
-    (a far hull vertex's cell) the list is one shared array of every disc: no query, no copy."""
+    as a list per disc; it may hold the disc itself (``grid``: the discs'). Where the ball
+    holds the whole data (a far hull vertex's cell) the list is one shared array of every
+    disc: no query, no copy."""
     radius = sites.radii[discs] + 2 * reach * (1 + 1e-9) + sites.radii.max() + 1e-9 * sites.scale
     lo, hi = sites.centres.min(axis=0), sites.centres.max(axis=0)
     gap = np.maximum(np.abs(sites.centres[discs] - lo), np.abs(hi - sites.centres[discs]))
@@ -360,8 +360,9 @@ def _ball_candidates(tree, sites, discs, reach, chunk=1 << 12):
     ask = np.flatnonzero(~every)
     for start in range(0, len(ask), chunk):
         rows = ask[start:start + chunk]
-        for r, near in zip(rows, tree.query_ball_point(sites.centres[discs[rows]], radius[rows])):
-            lists[r] = np.asarray(near, np.int64)
+        indptr, near = grid_balls(sites.centres, sites.centres[discs[rows]], radius[rows], grid)
+        for q, r in enumerate(rows):
+            lists[r] = near[indptr[q]:indptr[q + 1]]
     return lists
 
 
@@ -418,7 +419,7 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
         round_ += 1
         tier = rounds[round_]
         if tier is None:
-            ball = _ball_candidates(near.tree, sites, todo, reach_all[todo])
+            ball = _ball_candidates(near.grid, sites, todo, reach_all[todo])
             groups, bound = _padded_groups(_envelope_conflicts(sites, events, todo, ball, extra)), np.full(len(todo), np.inf)
         else:
             cand, bound = _candidates(near, sites, todo, tier, extra)
@@ -446,7 +447,7 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
         unsure = bound < 2 * reach * (1 + 1e-9) + 1e-12 * sites.scale
         if fast and tier is not None and round_ >= len(tiers) - 1 and unsure.any():
             # (hull cells too: their far vertices are where the walks disagree most)
-            found = _circle_violators(near.tree, sites, new, todo[unsure])
+            found = _circle_violators(near.grid, sites, new, todo[unsure])
             for d, vs in found.items():
                 violators.setdefault(d, set()).update(vs)
             unsure[unsure] = np.isin(todo[unsure], list(found))  # no site reaches in: taken as complete
@@ -687,16 +688,15 @@ def _compact_rows(keep, sites, x, t, tie):
     return out
 
 
-def _circle_violators(tree, sites, res, cells) -> dict:
+def _circle_violators(grid, sites, res, cells) -> dict:
     """Disc -> the sites (not its vertex's own) that reach into the circle of one of the
-    vertices the walk found for it, for the discs ``cells``."""
+    vertices the walk found for it, for the discs ``cells`` (``grid``: the discs')."""
     n = sites.n_discs
     sel = np.flatnonzero(np.isin(res.vertex_sites[:, 0], cells))
     v, t, trip = res.vertex_x[sel], res.vertex_t[sel], res.vertex_sites[sel]
     tol = 1e-9 * t + 1e-12 * sites.scale
-    near = tree.query_ball_point(v, t + sites.radii.max(), workers=-1)
-    k = np.repeat(np.arange(len(near)), [len(x) for x in near])  # (vertex, disc) pairs, flat
-    m = np.concatenate(near).astype(np.int64) if len(k) else np.zeros(0, np.int64)
+    indptr, m = grid_balls(sites.centres, v, t + sites.radii.max(), grid)
+    k = np.repeat(np.arange(len(v)), np.diff(indptr))  # (vertex, disc) pairs, flat
     inside = np.linalg.norm(sites.centres[m] - v[k], axis=1) - sites.radii[m] < t[k] - tol[k]
     if len(sites.offsets):  # box sides: distance of the circle's centre to each
         kw, w = np.nonzero(v @ sites.normals.T - sites.offsets < (t - tol)[:, None])
