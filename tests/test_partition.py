@@ -1134,6 +1134,11 @@ def test_group_sort_is_a_stable_lexsort(kind):
                "integers": rng.integers(-3, 3, m).astype(float), "all equal": np.full(m, 0.25),
                "huge integers": rng.integers(0, 1 << 42, m) * (1 << 10) + rng.integers(0, 3, m)}[kind]
         assert np.array_equal(group_sort(g, key), np.lexsort((key, g)))
+        assert np.array_equal(group_sort(g, key, local=True), np.lexsort((key, g)))  # the counting sort
+    # site-numbered groups (counting sort): one group of 1000 rows (a big disc's), many of a few
+    g = np.concatenate([np.zeros(1000, np.int64), rng.integers(1, 2000, 4000)])[rng.permutation(5000)]
+    for key in (rng.random(5000), np.round(rng.random(5000), 1), rng.integers(0, 4, 5000)):
+        assert np.array_equal(group_sort(g, key, local=True), np.lexsort((key, g)))
     # wide groups leave few bits for the key: every row then collides with its neighbours
     g = rng.integers(0, 1 << 40, 3000)
     key = rng.random(3000)

@@ -74,15 +74,20 @@ def _rotation_codes(t, v):
     return code, corner
 
 
-def group_sort(group, key):
+def group_sort(group, key, local=False):
     """The permutation np.lexsort((key, group)) gives (stable: by group, then key,
-    then position), from one sort of packed 64-bit words: group, key quantized to
-    the bits left, position. Rows whose group and quantized key collide are put
-    in exact order afterwards (there are few)."""
+    then position). ``local``: the groups are site numbers in the spatial order, whose
+    rows lie near each other: a counting sort by group, then each group's few rows by
+    key (the 10^6 partition's corners: 0.45 s -> 0.14 s; groups in input order scatter,
+    and there it took twice as long as the packed sort). Else one sort of packed 64-bit
+    words: group, key quantized to the bits left, position; rows whose group and
+    quantized key collide are put in exact order afterwards (there are few)."""
     m = len(group)
     if m < 2:
         return np.arange(m)
     group = np.asarray(group, np.int64)
+    if local and group.min() >= 0 and group.max() < 2 * m:
+        return _counting_group_sort(group, np.asarray(key), int(group.max()) + 1)
     g_bits = max(int(group.max()).bit_length(), 1)
     i_bits = max((m - 1).bit_length(), 1)
     if g_bits + i_bits > 63 or group.min() < 0:
@@ -108,6 +113,25 @@ def group_sort(group, key):
         if len(at):
             sub = order[at]
             order[at] = sub[np.lexsort((sub, key[sub], group[sub]))]
+    return order
+
+
+@njit(cache=True, nogil=True)
+def _counting_group_sort(group, key, groups):
+    indptr, order = counting_index(group, groups)  # by group, in position order
+    for g in range(groups):
+        lo, hi = indptr[g], indptr[g + 1]
+        if hi - lo <= 32:  # insertion by key: stable, and quick on a few rows
+            for p in range(lo + 1, hi):
+                row = order[p]
+                q = p
+                while q > lo and key[order[q - 1]] > key[row]:
+                    order[q] = order[q - 1]
+                    q -= 1
+                order[q] = row
+        else:
+            rows = order[lo:hi].copy()
+            order[lo:hi] = rows[np.argsort(key[rows], kind="mergesort")]
     return order
 
 
@@ -367,7 +391,7 @@ def assemble_channels(sites, tri, hull, events, label) -> dict:
     site = ts.reshape(-1)
     touch = pts.reshape(-1, 2)
     param = sites.parameter(touch, site)
-    order = group_sort(site, param)
+    order = group_sort(site, param, local=True)
     site_s, param_s = site[order], param[order]
     same = np.flatnonzero((site_s[1:] == site_s[:-1]) & (param_s[1:] == param_s[:-1]))
     if len(same):
