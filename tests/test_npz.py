@@ -60,7 +60,12 @@ def test_unzip_checks_the_archive(tmp_path):
 def test_direct_buffered_and_stream_give_the_same_bytes(tmp_path, monkeypatch):
     monkeypatch.setattr(npz, "_BLOCK", 8192)  # many blocks, a padded last one
     arrays = sample_arrays()
+    sinks = []
+    real_sink = npz._AlignedSink
+    monkeypatch.setattr(npz, "_AlignedSink", lambda fd: sinks.append(1) or real_sink(fd))
     write_npz(str(tmp_path / "direct.npz"), arrays)
+    if not sinks:
+        pytest.skip("this file system refuses O_DIRECT (tmpfs): see the tests below")
     write_npz(str(tmp_path / "plain.npz"), arrays, direct=False)
     data = (tmp_path / "direct.npz").read_bytes()
     assert data == (tmp_path / "plain.npz").read_bytes() == stream_bytes(arrays)

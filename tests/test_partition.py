@@ -1332,6 +1332,30 @@ def test_walk_rows_beyond_their_region_are_walked_again(monkeypatch, box):
     assert got.certificate == ref.certificate
 
 
+@pytest.mark.parametrize("box", [Box(0.0, 0.0, 1.0, 1.0), None], ids=["box", "hull"])
+def test_walk_rows_stay_in_disc_order_when_regions_overflow(monkeypatch, box):
+    """20000 discs in 5 chunks, every region too small: the rows are those of a walk with
+    room for everything, in the same order, bit for bit (triangles average repeated rows
+    in row order, so the order must not depend on the chunks)."""
+    import gdmesh.partition.walk as walk_module
+    from gdmesh.geometry.sites import Sites
+    from gdmesh.partition.build import _candidates, _Neighbours
+
+    monkeypatch.setattr(walk_module, "cores", lambda: 2)  # chunks of 4096 rows
+    centres, radii = jittered_lattice(np.random.default_rng(8), 141)
+    sites = Sites.build(centres, radii, box)
+    discs = np.arange(sites.n_discs)
+    extra = np.tile(sites.n_discs + np.arange(4), (len(discs), 1)) if box else np.full((len(discs), 0), -1)
+    cand, _ = _candidates(_Neighbours(sites), sites, discs, 10, extra)
+    roomy = walk_module.walk(sites, discs, cand, box is None, whole=True)
+    monkeypatch.setattr(walk_module, "ROWS_PER_CELL", 0)
+    tight = walk_module.walk(sites, discs, cand, box is None)
+    for name in walk_module.WalkResult.__dataclass_fields__:
+        a, b = getattr(roomy, name), getattr(tight, name)
+        assert a.dtype == b.dtype and np.array_equal(a, b), name
+    assert len(roomy.vertex_t) > 100000
+
+
 def test_first_round_index_finds_the_rows_a_scan_finds():
     """After INDEXED_ROUNDS rounds the first round's rows are found by a site index, not a
     scan: the same rows for any marked sites (finders only, or any of a row's three)."""

@@ -6,13 +6,14 @@ import io
 import numpy as np
 import pytest
 
-from gdmesh.inclusions import plain_csv
+from gdmesh.inclusions import plain_csv, readers
 from gdmesh.inclusions.plain_csv import plain_rows as plain_rows_at
+from gdmesh.inclusions.readers import read_inclusions
 
 
 def plain_rows(body: str, ncols: int):
     return plain_rows_at(("x,y,r\n" + body).encode("ascii"), 6, ncols)  # after a header line
-from gdmesh.inclusions.readers import read_inclusions
+
 
 pytestmark = pytest.mark.skipif(not plain_csv.AVAILABLE, reason="no strtod to link on this platform")
 
@@ -74,7 +75,7 @@ def test_anything_not_plain_is_left_to_the_reader(body):
     assert plain_rows(body, 3) is None
 
 
-def test_reader_gives_the_same_set_on_the_fast_and_the_slow_path(tmp_path):
+def test_reader_gives_the_same_set_on_the_fast_and_the_slow_path(tmp_path, monkeypatch):
     """A comment line sends the file to np.loadtxt: same arrays as the compiled scan."""
     rng = np.random.default_rng(8)
     values = np.c_[rng.uniform(0, 100, (500, 2)), rng.uniform(0.01, 0.1, 500)]
@@ -83,7 +84,11 @@ def test_reader_gives_the_same_set_on_the_fast_and_the_slow_path(tmp_path):
     (tmp_path / "slow.csv").write_text("\n".join(lines[:100] + ["# a comment in the middle"] + lines[100:]) + "\n")
     assert plain_rows("\n".join(lines[1:]), 3) is not None
     (tmp_path / "bom.csv").write_text("\ufeff" + "\n".join(lines) + "\n")  # not ASCII: the slow path too
+    taken = []
+    real = readers.plain_rows
+    monkeypatch.setattr(readers, "plain_rows", lambda *a: taken.append(real(*a)) or taken[-1])
     fast = read_inclusions(str(tmp_path / "fast.csv"))
+    assert taken and taken[0] is not None  # (the compiled scan read it)
     assert same_bits(fast.centres, values[:, :2]) and same_bits(fast.radii, values[:, 2])
     for name in ("slow.csv", "bom.csv"):
         slow = read_inclusions(str(tmp_path / name))

@@ -23,7 +23,7 @@ class GdmeshGroup(click.Group):
     """Turns GdmeshError into one line on stderr and its exit code (no traceback)."""
 
     def list_commands(self, ctx):
-        return list(SUBCOMMANDS)
+        return sorted(SUBCOMMANDS)
 
     def get_command(self, ctx, name):
         if name not in SUBCOMMANDS:
@@ -75,9 +75,10 @@ def _keep_freed_memory():
 
 
 def release_freed_memory():
-    """Hand the heap's freed pages back to the system (Linux) before a large write: the
-    file's page cache then takes those recently touched pages instead of fresh ones the
-    host must fault in (the 10^6 partition's NPZ: 2.2 -> 1.75 s)."""
+    """Hand the heap's freed pages back to the system (Linux) before a large write: a
+    file written through the page cache (JSON, or a file system without O_DIRECT) then
+    takes those recently touched pages instead of fresh ones the host must fault in
+    (the 10^6 partition's NPZ through the page cache: 2.2 -> 1.75 s)."""
     if not sys.platform.startswith("linux"):
         return
     try:

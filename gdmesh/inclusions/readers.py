@@ -2,7 +2,8 @@
 
 Both readers fill the same arrays; the per-shape knowledge lives in SHAPES
 (JSON) and CSV_SHAPES (CSV columns), so a new shape touches only those tables.
-Valid input takes a vectorized fast path; when it fails, a slow line-by-line
+Valid input takes a fast path (a CSV of plain numbers: a compiled scan,
+plain_csv.py; else np.loadtxt, or json); when it fails, a slow line-by-line
 pass finds the exact place to name in the message.
 """
 
@@ -164,12 +165,12 @@ def _read_rows(text: str, start: int, source: str, columns: list[str], numeric: 
             return _parse_rows(cleaned, columns, numeric)
         except (ValueError, IndexError) as exc2:
             _locate_csv_error(text, source, columns, numeric)
-            # the slow pass finds every error the fast path can meet; this is only a safety net
+            # the slow pass finds every error np.loadtxt can meet; this is only a safety net
             raise InputError(f"{source}: cannot read the rows ({exc2})") from None
 
 
 def _parse_rows(body: str, columns: list[str], numeric: list[int]):
-    """The vectorized path: (values (M, 3), material names or None); ValueError if anything is off."""
+    """np.loadtxt's path: (values (M, 3), material names or None); ValueError if anything is off."""
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # "input contained no data": reported by the caller
         values = np.loadtxt(io.StringIO(body), delimiter=",", comments="#", usecols=numeric,

@@ -46,8 +46,6 @@ def close_pairs(centres: np.ndarray, radii: np.ndarray, max_gap: float):
     Returns (pairs (M, 2) int64, gaps (M,)), pairs sorted lexicographically.
     Exact (no pair is missed), O(N log N) for bounded radius ratios per bucket.
     """
-    from scipy.spatial import cKDTree  # here: 0.2 s of start-up that the grid path does without
-
     n = len(radii)
     if n < 2:
         return np.empty((0, 2), np.int64), np.empty(0)
@@ -61,6 +59,8 @@ def close_pairs(centres: np.ndarray, radii: np.ndarray, max_gap: float):
         pairs, gaps = _grid_pairs(centres, radii, reach, few, max_gap, grid)
         rest = np.flatnonzero(~few)
         if len(rest):
+            from scipy.spatial import cKDTree  # here: 0.3 s of start-up that the grid path does without
+
             near = cKDTree(centres).query_ball_point(centres[rest], reach[rest])
             other = np.stack([np.repeat(rest, [len(x) for x in near]), np.concatenate(near).astype(np.int64)], 1)
             other = np.sort(other[other[:, 0] != other[:, 1]], axis=1)
@@ -70,6 +70,8 @@ def close_pairs(centres: np.ndarray, radii: np.ndarray, max_gap: float):
             gaps = gaps[first]
         order = np.lexsort((pairs[:, 1], pairs[:, 0]))
         return pairs[order], gaps[order]
+    from scipy.spatial import cKDTree
+
     rmin = radii.min()
     level = np.floor(np.log2(radii / rmin)).astype(np.int64)
     levels = np.unique(level)

@@ -36,7 +36,9 @@ class _Member:
         value = np.asarray(value)
         value = value if value.flags.c_contiguous else value.copy()  # (ascontiguousarray makes 0-d 1-d)
         self.name = f"{name}.npy".encode()
-        self.index = value.dtype.kind == "i"  # stored as int32 (see partition_io)
+        # integer arrays are stored as int32, as scipy.spatial's indices (the partition's
+        # size limit, MAX_SITES, keeps every index below 2^31; checked all the same)
+        self.index = value.dtype.kind == "i"
         if self.index:
             flat = value.reshape(-1)
             for start in range(0, len(flat), _SLICE):
@@ -80,7 +82,8 @@ def _npy_header(header: dict) -> bytes:
 
 
 def write_npz_stream(sink, arrays: dict) -> None:
-    """The archive of ``arrays`` (name -> array), written forward to ``sink.write``."""
+    """The archive of ``arrays`` (name -> array; integer arrays as int32), written forward
+    to ``sink.write``."""
     members = [_Member(name, value) for name, value in arrays.items()]
     central, offset = [], 0
     with ThreadPoolExecutor(1) as pool:

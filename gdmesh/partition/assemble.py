@@ -76,7 +76,7 @@ def _rotation_codes(t, v):
 
 def group_sort(group, key, local=False):
     """The permutation np.lexsort((key, group)) gives (stable: by group, then key,
-    then position). ``local``: the groups are site numbers in the spatial order, whose
+    then position; keys finite). ``local``: the groups are site numbers in the spatial order, whose
     rows lie near each other: a counting sort by group, then each group's few rows by
     key (the 10^6 partition's corners: 0.45 s -> 0.14 s; groups in input order scatter,
     and there it took twice as long as the packed sort). Else one sort of packed 64-bit
@@ -161,12 +161,12 @@ def close_clusters(points, tol):
     (connected components). A co-circular vertex 1e6 out is computed by its discs a few
     ulps (1e-10) apart, above any tolerance of the input's size; merging there moves the
     polygon's corners by that times r / t only."""
-    from scipy.sparse import coo_matrix  # here: scipy's start-up (0.2 s) only when there are ties
+    if len(points) < 2:
+        return np.zeros(len(points), np.int64)
+    from scipy.sparse import coo_matrix  # here: scipy's start-up (0.3 s) only when there are ties
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
 
-    if len(points) < 2:
-        return np.zeros(len(points), np.int64)
     mag = np.abs(points).max(axis=1)
     own = MERGE_ULPS * np.finfo(float).eps * mag
     pairs = cKDTree(points).query_pairs(max(tol, float(own.max())), output_type="ndarray")

@@ -113,7 +113,8 @@ def _relabel(part, label, sites) -> Partition:
     blocks = []
     for order, group in families:
         for a in group if len(order) else ():
-            rows = a.reshape(len(order), -1).view(np.int64)  # (every partition array has 8-byte items)
+            assert a.flags.c_contiguous and a.itemsize == 8  # (else reshape would copy: nothing permuted)
+            rows = a.reshape(len(order), -1).view(np.int64)
             blocks += [(rows[:, k:k + 2], order) for k in range(0, rows.shape[1], 2)]
     workers = max(1, min(cores(), len(blocks)))
     scratch = [np.empty((max(len(c_order), len(t_order)), 2), np.int64) for _ in range(workers)]
@@ -187,7 +188,8 @@ def _hull_neighbours(hull, n):
 class _Neighbours:
     """Nearest-disc queries: a bucket grid answers the k nearest where a block of cells
     around the disc holds them (5 x 5 for k <= 12, about 2 (sqrt(k / pi) + 1) wide beyond:
-    on a jittered lattice nearly everywhere), a KD-tree (built on first use) the rest."""
+    on a jittered lattice nearly everywhere; then blocks twice as wide, up to 33 x 33), a
+    KD-tree (built on first use) the rest."""
 
     def __init__(self, sites):
         self.sites = sites
@@ -211,7 +213,7 @@ class _Neighbours:
                                             *(x[span[0]:span[1]] for x in (idx, dist, ok))), row_spans(len(discs)))
         rest = np.flatnonzero(~ok)
         while len(rest) and ring < WIDEST_RING:  # a few discs in a sparse spot: a wider block first
-            ring *= 2  # (at 10^6, 660 of them built a 0.3 s KD-tree)
+            ring = min(2 * ring, WIDEST_RING)  # (at 10^6, 660 of them built a 0.3 s KD-tree)
             part = discs[rest]
             more = np.empty((len(rest), k), np.int64), np.empty(len(rest)), np.empty(len(rest), np.bool_)
             _grid_nearest(self.sites.centres, part, k, ring, self.grid, *more)
@@ -509,7 +511,7 @@ def _envelope_conflicts(sites, events, todo, lists, extra):
     def judge(r):
         d = int(todo[r])
         own = extra[d][extra[d] >= 0]
-        if failed[d] or hi[r] == lo[r]:
+        if failed[d] or hi[r] == lo[r]:  # (as a set: a hull neighbour twice made false ties)
             return np.union1d(lists[r][lists[r] != d], own)
         s0, site = ang[lo[r]:hi[r]], after[lo[r]:hi[r]]
         _rises_above(sites.centres, sites.radii, sites.normals, sites.offsets, n, d, lists[r], s0,

@@ -204,22 +204,38 @@ def walk(sites, discs, candidates, hull_mode: bool, max_steps=None,
              for n, (a, b) in zip(budget, spans)] if hull_mode else [0] * len(spans)
     out = _Rows(sum(cap_v), sum(cap_h), len(discs))
     first_v, first_h = np.cumsum([0] + cap_v), np.cumsum([0] + cap_h)
+    # the chunks' inputs, gathered here too (a thread's gathers stay in its own arena)
+    m = len(discs)
+    discs, cand, steps = np.asarray(discs, np.int64), np.ascontiguousarray(candidates, np.int64), np.array(steps)
+    if hull_mode:
+        sec = tuple(np.ascontiguousarray(x[discs]) for x in (sectors.start, sectors.end, sectors.prev, sectors.next))
+    else:
+        sec = (np.full((m, 1), np.inf),) * 2 + (np.full((m, 1), -1, np.int64),) * 2
+    far_d = np.ascontiguousarray(far[discs], np.bool_)
 
     def job(c):
         a, b = spans[c]
-        return _walk_chunk(sites, discs[a:b], candidates[a:b], sectors if hull_mode else None, steps[a:b],
-                           far[discs[a:b]], out, first_v[c], first_v[c + 1], first_h[c], first_h[c + 1], a)
+        return _walk_rows(sites.centres, sites.radii, sites.normals, np.asarray(sites.offsets, float), sites.n_discs,
+                          discs[a:b], cand[a:b], hull_mode, *(x[a:b] for x in sec), far_d[a:b], steps[a:b],
+                          out.v_sites[first_v[c]:first_v[c + 1]], out.v_x[first_v[c]:first_v[c + 1]],
+                          out.v_t[first_v[c]:first_v[c + 1]], out.v_tie[first_v[c]:first_v[c + 1]],
+                          out.h_sites[first_h[c]:first_h[c + 1]], out.h_angle[first_h[c]:first_h[c + 1]],
+                          out.h_kind[first_h[c]:first_h[c + 1]], out.failed[a:b])
 
     done = on_cores(job, range(len(spans)))
-    result = out.closed_up([(first_v[c], first_h[c], nv, nh) for c, (nv, nh, _) in enumerate(done)], discs)
-    rest = [np.arange(spans[c][0] + stop, spans[c][1]) for c, (_, _, stop) in enumerate(done)]
-    rest = np.concatenate(rest)
-    if not len(rest):
-        return result
-    # a region too small (cells with many vertices): the rest of its discs on their own,
-    # at last with their whole step budget
-    more = walk(sites, discs[rest], candidates[rest], hull_mode, steps[rest], sectors, far, whole=True)
-    return WalkResult.concat([result, more])
+    if all(a + stop == b for (a, b), (_, _, stop) in zip(spans, done)):
+        return out.closed_up([(first_v[c], first_h[c], nv, nh) for c, (nv, nh, _) in enumerate(done)], discs)
+    # a region too small (cells with many vertices): the rest of its discs walked with their
+    # whole step budget, their rows right after the region's (rows in disc order, whatever
+    # the chunks: triangles average repeated rows in row order)
+    parts = []
+    for c, (nv, nh, stop) in enumerate(done):
+        a, b = spans[c]
+        parts.append(out.region(first_v[c], nv, first_h[c], nh, discs[a:a + stop], a))
+        if a + stop < b:
+            parts.append(walk(sites, discs[a + stop:b], cand[a + stop:b], hull_mode, steps[a + stop:b], sectors, far,
+                              whole=True))
+    return WalkResult.concat(parts)
 
 
 ROWS_PER_CELL = 8  # a region's vertex rows per cell (6 on average: three cells find each of 2 N vertices)
@@ -233,6 +249,12 @@ class _Rows:
         self.v_tie = np.empty(nv, np.bool_)
         self.h_sites, self.h_angle, self.h_kind = np.empty((nh, 2), np.int64), np.empty(nh), np.empty(nh, np.int8)
         self.failed = np.zeros(m, np.bool_)
+
+    def region(self, v0, nv, h0, nh, discs, first) -> "WalkResult":
+        """The rows of one region (views), for the walked ``discs`` (flags from ``first``)."""
+        return WalkResult(self.v_sites[v0:v0 + nv], self.v_x[v0:v0 + nv], self.v_t[v0:v0 + nv],
+                          self.v_tie[v0:v0 + nv], self.h_sites[h0:h0 + nh], self.h_angle[h0:h0 + nh],
+                          self.h_kind[h0:h0 + nh], discs[self.failed[first:first + len(discs)]])
 
     def closed_up(self, used, discs) -> "WalkResult":
         """The rows of each region (start_v, start_h, nv, nh), moved down to follow each other."""
@@ -256,26 +278,11 @@ def _ahead(angle, start):
     return (angle - start + ANGLE_TOL) % TWO_PI - ANGLE_TOL
 
 
-def _walk_chunk(sites, discs, cand, sectors, steps, far, out, v0, v1, h0, h1, first):
-    """Walk a chunk into its regions of ``out`` (rows v0:v1, h0:h1; failed flags from
-    ``first``): (vertex rows, hull rows, discs walked; the rest did not fit)."""
-    m = len(cand)
-    if sectors is not None:
-        sec = tuple(np.ascontiguousarray(x[discs]) for x in (sectors.start, sectors.end, sectors.prev, sectors.next))
-    else:
-        sec = (np.full((m, 1), np.inf),) * 2 + (np.full((m, 1), -1, np.int64),) * 2
-    return _walk_rows(sites.centres, sites.radii, sites.normals, np.asarray(sites.offsets, float), sites.n_discs,
-                      np.asarray(discs, np.int64), np.ascontiguousarray(cand, np.int64), sectors is not None,
-                      *sec, np.asarray(far, np.bool_), np.ascontiguousarray(steps),
-                      out.v_sites[v0:v1], out.v_x[v0:v1], out.v_t[v0:v1], out.v_tie[v0:v1],
-                      out.h_sites[h0:h1], out.h_angle[h0:h1], out.h_kind[h0:h1], out.failed[first:first + m])
-
-
 @njit(cache=True, nogil=True, error_model="numpy")
 def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode, sec_s, sec_e, sec_p, sec_q,
               far, steps, v_sites, v_x, v_t, v_tie, h_sites, h_angle, h_kind, failed):
     """The walks, into the given rows: (vertex rows, hull rows, discs walked). A walk
-    that does not fit is undone, and the discs from it on are left to the caller."""
+    that might not fit is not started: the discs from it on are left to the caller."""
     m, kw = cand.shape
     n_sec = sec_s.shape[1]
     cap_v, cap_h = len(v_t), len(h_angle)
