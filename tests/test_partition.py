@@ -1145,6 +1145,24 @@ def test_group_sort_is_a_stable_lexsort(kind):
     assert np.array_equal(group_sort(np.repeat(g[:30], 100), key), np.lexsort((key, np.repeat(g[:30], 100))))
 
 
+def test_close_clusters_brute_force_and_kd_tree_agree(monkeypatch):
+    """close_clusters compares every pair of a few points (no scipy start-up) and uses a
+    KD-tree and scipy's connected components beyond: the same labels, numbered alike."""
+    import gdmesh.partition.assemble as A
+
+    rng = np.random.default_rng(14)
+    for m in (2, 3, 40, 700):
+        centres = rng.uniform(0, 10, (max(m // 4, 1), 2))
+        points = centres[rng.integers(0, len(centres), m)] + rng.normal(0, 1e-10, (m, 2)) * (rng.random((m, 1)) < 0.7)
+        points[: m // 3] *= 1e6  # far circles: merged within ulps of their coordinates
+        brute = A.close_clusters(points, 1e-9)
+        monkeypatch.setattr(A, "BRUTE_CLUSTERS", 0)
+        tree = A.close_clusters(points, 1e-9)
+        monkeypatch.setattr(A, "BRUTE_CLUSTERS", 1024)
+        assert np.array_equal(brute, tree) and brute.dtype == tree.dtype
+        assert len(np.unique(brute)) < m or m < 4
+
+
 def test_site_index_is_a_stable_argsort():
     from gdmesh.partition.assemble import site_index
 

@@ -163,18 +163,40 @@ def close_clusters(points, tol):
     polygon's corners by that times r / t only."""
     if len(points) < 2:
         return np.zeros(len(points), np.int64)
-    from scipy.sparse import coo_matrix  # here: scipy's start-up (0.3 s) only when there are ties
+    mag = np.abs(points).max(axis=1)
+    own = MERGE_ULPS * np.finfo(float).eps * mag
+    if len(points) <= BRUTE_CLUSTERS:  # the usual few ties: every pair, and no scipy start-up (0.3 s)
+        dist = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2)
+        near = dist <= np.maximum(tol, np.maximum(own[:, None], own[None, :]))
+        return _components(len(points), *np.nonzero(np.triu(near, 1)))
+    from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
 
-    mag = np.abs(points).max(axis=1)
-    own = MERGE_ULPS * np.finfo(float).eps * mag
     pairs = cKDTree(points).query_pairs(max(tol, float(own.max())), output_type="ndarray")
     if len(pairs):
         dist = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
         pairs = pairs[dist <= np.maximum(tol, np.maximum(own[pairs[:, 0]], own[pairs[:, 1]]))]
     g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(points),) * 2)
-    return connected_components(g, directed=False)[1]
+    return connected_components(g, directed=False)[1].astype(np.int64)
+
+
+BRUTE_CLUSTERS = 1024  # points below which close_clusters compares every pair
+
+
+def _components(m, i, j):
+    """Connected components of m points joined by the pairs (i, j), numbered in the order
+    of their smallest point (as scipy's connected_components)."""
+    label = np.arange(m)
+    while True:
+        new = label.copy()
+        low = np.minimum(label[i], label[j])
+        np.minimum.at(new, i, low)
+        np.minimum.at(new, j, low)
+        new = new[new]  # (each point to its label's label: halves the paths)
+        if np.array_equal(new, label):
+            return np.unique(label, return_inverse=True)[1].astype(np.int64)
+        label = new
 
 
 def _three_side_vertices(sites):
