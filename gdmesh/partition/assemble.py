@@ -76,9 +76,9 @@ def _rotation_codes(t, v):
 
 def group_sort(group, key, local=False):
     """The permutation np.lexsort((key, group)) gives (stable: by group, then key,
-    then position; keys finite). ``local``: the groups are site numbers in the spatial order, whose
-    rows lie near each other: a counting sort by group, then each group's few rows by
-    key (the 10^6 partition's corners: 0.45 s -> 0.14 s; groups in input order scatter,
+    then position; keys finite). ``local``: the groups are site numbers in the spatial
+    order, whose rows lie near each other: a counting sort by group, then each group's
+    few rows by key (the 10^6 partition's corners: 0.45 s -> 0.14 s; groups in input order scatter,
     and there it took twice as long as the packed sort). Else one sort of packed 64-bit
     words: group, key quantized to the bits left, position; rows whose group and
     quantized key collide are put in exact order afterwards (there are few)."""
