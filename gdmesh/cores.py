@@ -26,8 +26,8 @@ def on_cores(job, items) -> list:
         return list(pool.map(job, items))
 
 
-def row_spans(m: int, least: int = 1 << 14) -> list[tuple[int, int]]:
-    """Rows 0..m-1 as one (start, stop) range per core, none of fewer than ``least`` rows."""
-    parts = max(1, min(cores(), m // least))
+def row_spans(m: int, least: int = 1 << 14, per_core: int = 1) -> list[tuple[int, int]]:
+    """Rows 0..m-1 as ``per_core`` (start, stop) ranges per core, none of fewer than ``least`` rows."""
+    parts = max(1, min(per_core * cores(), m // least))
     cuts = [m * p // parts for p in range(parts + 1)]
     return list(zip(cuts[:-1], cuts[1:]))

@@ -1163,13 +1163,13 @@ def test_close_clusters_brute_force_and_kd_tree_agree(monkeypatch):
         assert len(np.unique(brute)) < m or m < 4
 
 
-def test_site_index_is_a_stable_argsort():
-    from gdmesh.partition.assemble import site_index
+def test_counting_index_is_a_stable_argsort():
+    from gdmesh.geometry.grid import counting_index
 
     rng = np.random.default_rng(11)
     for v, keys in ((50, rng.integers(0, 50, 5000)), (7, np.zeros(7, np.int64)), (10, rng.integers(3, 5, 100)),
                     (4, np.array([3])), (3, np.zeros(0, np.int64))):
-        indptr, at = site_index(keys, v)
+        indptr, at = counting_index(keys, v)
         assert np.array_equal(at, np.argsort(keys, kind="stable"))
         assert np.array_equal(indptr, np.r_[0, np.cumsum(np.bincount(keys, minlength=v))])
 
@@ -1267,8 +1267,9 @@ def test_nearest_discs_from_the_grid_against_brute_force(layout):
         assert np.allclose(dist, brute[:, -1], rtol=0, atol=1e-12)
         assert all(len(set(row)) == k for row in idx.tolist())
     m = len(c)
-    ok = np.empty(m, bool)
-    _grid_nearest(near.sites.centres, np.arange(m), 10, 2, near.grid, np.empty((m, 10), np.int64), np.empty(m), ok)
+    ok = np.zeros(m, bool)
+    _grid_nearest(near.sites.centres, np.arange(m), np.arange(m), 10, 2, near.grid, np.empty((m, 10), np.int64),
+                  np.empty(m), ok)
     assert ok.any() and (layout == "clustered") <= (~ok).any()  # the grid answers; the KD-tree too where needed
 
 
@@ -1301,8 +1302,8 @@ def test_unchecked_partition_has_an_empty_certificate():
 
 
 def test_walk_does_not_depend_on_its_chunks():
-    """The walk runs its rows in chunks on every core (20000 rows: 5 chunks); walking the
-    rows in blocks one at a time gives the same rows, bit for bit."""
+    """The walk runs its rows in chunks on every core (20000 rows: 4 chunks); walking the
+    rows in blocks one at a time gives the same rows in the same order, bit for bit."""
     from gdmesh.geometry.sites import Sites
     from gdmesh.partition.build import _candidates, _Neighbours
     from gdmesh.partition.walk import walk
@@ -1316,9 +1317,8 @@ def test_walk_does_not_depend_on_its_chunks():
 
     def rows(results):
         vs = np.concatenate([r.vertex_sites for r in results])
-        data = np.concatenate([vs, np.concatenate([r.vertex_x for r in results]).view(np.int64),
+        return np.concatenate([vs, np.concatenate([r.vertex_x for r in results]).view(np.int64),
                                np.concatenate([r.vertex_t for r in results]).view(np.int64)[:, None]], 1)
-        return data[np.lexsort(data.T[::-1])]
 
     assert len(whole.vertex_t) > 100000 and not len(whole.failed_discs)
     assert np.array_equal(rows([whole]), rows(blocks))
@@ -1352,14 +1352,16 @@ def test_walk_rows_beyond_their_region_are_walked_again(monkeypatch, box):
 
 @pytest.mark.parametrize("box", [Box(0.0, 0.0, 1.0, 1.0), None], ids=["box", "hull"])
 def test_walk_rows_stay_in_disc_order_when_regions_overflow(monkeypatch, box):
-    """20000 discs in 5 chunks, every region too small: the rows are those of a walk with
+    """20000 discs in 4 chunks, every region too small: the rows are those of a walk with
     room for everything, in the same order, bit for bit (triangles average repeated rows
     in row order, so the order must not depend on the chunks)."""
     import gdmesh.partition.walk as walk_module
     from gdmesh.geometry.sites import Sites
     from gdmesh.partition.build import _candidates, _Neighbours
 
-    monkeypatch.setattr(walk_module, "cores", lambda: 2)  # chunks of 4096 rows
+    import gdmesh.cores
+
+    monkeypatch.setattr(gdmesh.cores, "cores", lambda: 2)  # 4 chunks of 5000 rows
     centres, radii = jittered_lattice(np.random.default_rng(8), 141)
     sites = Sites.build(centres, radii, box)
     discs = np.arange(sites.n_discs)
@@ -1386,14 +1388,16 @@ def test_first_round_index_finds_the_rows_a_scan_finds():
     none = WalkResult.empty()
     part = WalkResult(vs, rng.random((m, 2)), rng.random(m), rng.random(m) < 0.1, none.hull_sites, none.hull_angle,
                       none.hull_kind, none.failed_discs)
-    index = B._FirstRows(part, n)
+    scan, index = B._PartRows(part), B._PartRows(part)
+    index.index_by_site()
     assert np.array_equal(index.ties, np.flatnonzero(part.vertex_tie))
     for size in (0, 1, 7, 150):
-        sites = rng.choice(n + 4, size, replace=False)
         mark = np.zeros(n + 4, bool)
-        mark[sites] = True
-        assert np.array_equal(index.rows(sites), B._rows_with(vs, mark))
-        assert np.array_equal(index.rows(sites, finders=True), np.flatnonzero(mark[vs[:, 0]]))
+        mark[rng.choice(n + 4, size, replace=False)] = True
+        assert np.array_equal(scan.with_sites(mark), np.flatnonzero(mark[vs].any(axis=1)))
+        assert np.array_equal(index.with_sites(mark), scan.with_sites(mark))
+        assert np.array_equal(index.found_by(mark), scan.found_by(mark))
+        assert np.array_equal(scan.found_by(mark), np.flatnonzero(mark[vs[:, 0]]))
 
 
 @pytest.mark.parametrize("box", [Box(0.0, 0.0, 1.0, 1.0), None], ids=["box", "hull"])
@@ -1405,8 +1409,8 @@ def test_rounds_give_the_same_partition_with_the_first_round_indexed(monkeypatch
     scanned = build_partition(centres, radii, box)
     monkeypatch.setattr(B, "INDEXED_ROUNDS", 1)
     built = []
-    real = B._FirstRows
-    monkeypatch.setattr(B, "_FirstRows", lambda *a: built.append(1) or real(*a))
+    real = B._PartRows.index_by_site
+    monkeypatch.setattr(B._PartRows, "index_by_site", lambda self: built.append(1) or real(self))
     indexed = build_partition(centres, radii, box)
     assert built
     for name in ARRAYS:

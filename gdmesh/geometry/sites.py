@@ -19,6 +19,7 @@ from functools import cached_property
 import numpy as np
 from numba import njit
 
+from gdmesh.geometry.grid import BucketGrid, bucket_grid
 from gdmesh.inclusions.model import Box
 
 SIDE_NAMES = ("bottom", "right", "top", "left")
@@ -60,6 +61,11 @@ class Sites:
         if self.box is not None:
             size = max(size, self.box.size)
         return size
+
+    @cached_property
+    def grid(self) -> BucketGrid:
+        """A bucket grid over the disc centres (built once: the walks and the certificate search it)."""
+        return bucket_grid(self.centres)
 
     @cached_property
     def magnitude(self) -> float:

@@ -27,7 +27,7 @@ def merge_tolerance(sites) -> float:
 def site_channel_lists(channel_sites, v):
     """CSR (indptr, channels) of the channels of every site."""
     e = len(channel_sites)
-    indptr, order = site_index(np.concatenate([channel_sites[:, 0], channel_sites[:, 1]]), v)
+    indptr, order = counting_index(np.concatenate([channel_sites[:, 0], channel_sites[:, 1]]), v)
     return indptr, (order % e).astype(np.int64)
 
 
@@ -133,12 +133,6 @@ def _counting_group_sort(group, key, groups):
             rows = order[lo:hi].copy()
             order[lo:hi] = rows[np.argsort(key[rows], kind="mergesort")]
     return order
-
-
-def site_index(sites_flat, v):
-    """CSR of the positions of each site 0..v-1 in ``sites_flat``: (indptr, positions),
-    positions in increasing order (a stable counting sort)."""
-    return counting_index(np.asarray(sites_flat, np.int64), v)
 
 
 @njit(cache=True, nogil=True)

@@ -23,7 +23,7 @@ from numba import njit
 
 from gdmesh.cores import cores, on_cores, row_spans
 from gdmesh.errors import CertificateError, InputError
-from gdmesh.geometry.grid import bucket_grid, cell_of, counting_index, grid_balls
+from gdmesh.geometry.grid import cell_of, counting_index, grid_balls
 from gdmesh.geometry.hull import disc_hull
 from gdmesh.geometry.sites import Sites, spatial_order
 from gdmesh.partition.assemble import (MAX_SITES, assemble_channels, assemble_triangles, canonical_triples, close_clusters,
@@ -193,7 +193,7 @@ class _Neighbours:
 
     def __init__(self, sites):
         self.sites = sites
-        self.grid = bucket_grid(sites.centres)
+        self.grid = sites.grid
         self._tree = None
 
     @property
@@ -208,17 +208,15 @@ class _Neighbours:
         """The k nearest other discs of each disc (by centre), and the distance of the k-th (k >= 1)."""
         assert k >= 1
         ring = 2 if k <= 12 else int(np.ceil(np.sqrt(k / np.pi))) + 1
-        idx, dist, ok = np.empty((len(discs), k), np.int64), np.empty(len(discs)), np.empty(len(discs), np.bool_)
-        on_cores(lambda span: _grid_nearest(self.sites.centres, discs[span[0]:span[1]], k, ring, self.grid,
-                                            *(x[span[0]:span[1]] for x in (idx, dist, ok))), row_spans(len(discs)))
-        rest = np.flatnonzero(~ok)
-        while len(rest) and ring < WIDEST_RING:  # a few discs in a sparse spot: a wider block first
-            ring = min(2 * ring, WIDEST_RING)  # (at 10^6, 660 of them built a 0.3 s KD-tree)
-            part = discs[rest]
-            more = np.empty((len(rest), k), np.int64), np.empty(len(rest)), np.empty(len(rest), np.bool_)
-            _grid_nearest(self.sites.centres, part, k, ring, self.grid, *more)
-            idx[rest[more[2]]], dist[rest[more[2]]] = more[0][more[2]], more[1][more[2]]
-            rest = rest[~more[2]]
+        idx, dist, ok = np.empty((len(discs), k), np.int64), np.empty(len(discs)), np.zeros(len(discs), np.bool_)
+        rest = np.arange(len(discs))
+        while True:  # a few discs in a sparse spot: blocks twice as wide, then the tree
+            on_cores(lambda span: _grid_nearest(self.sites.centres, discs, rest[span[0]:span[1]], k, ring, self.grid,
+                                                idx, dist, ok), row_spans(len(rest)))
+            rest = rest[~ok[rest]]
+            if not len(rest) or ring >= WIDEST_RING:  # (at 10^6, 660 discs built a 0.3 s KD-tree)
+                break
+            ring = min(2 * ring, WIDEST_RING)
         if len(rest):
             d, i = self.tree.query(self.sites.centres[discs[rest]], k + 1, workers=-1)
             idx[rest], dist[rest] = i[:, 1:], d[:, -1]
@@ -229,14 +227,13 @@ WIDEST_RING = 16  # a block of 33 x 33 cells at most; beyond, the KD-tree
 
 
 @njit(cache=True, nogil=True)
-def _grid_nearest(centres, discs, k, ring, grid, idx, dist, ok):
-    """The k nearest (by centre; ties either way) from the cells up to ``ring`` away from
-    each disc's, where the k-th is nearer than every cell outside them (``ok``)."""
-    m = len(discs)
-    ok[:] = False
+def _grid_nearest(centres, discs, rows, k, ring, grid, idx, dist, ok):
+    """For the discs[rows]: the k nearest (by centre; ties either way) from the cells up
+    to ``ring`` away from each disc's, into idx[row], dist[row] (the k-th's), where the
+    k-th is nearer than every cell outside them (ok[row])."""
     best_d = np.empty(k)
     best_i = np.empty(k, np.int64)
-    for r in range(m):
+    for r in rows:
         i = discs[r]
         x, y = centres[i, 0], centres[i, 1]
         x0, y0, h, nx, ny = grid.x0, grid.y0, grid.h, grid.nx, grid.ny
@@ -274,7 +271,6 @@ def _grid_nearest(centres, discs, k, ring, grid, idx, dist, ok):
             ok[r] = True
             idx[r] = best_i
             dist[r] = best_d[k - 1]
-    return idx, dist, ok
 
 
 def _candidates(near, sites, discs, k, extra):
@@ -570,21 +566,18 @@ class _Events:
     not copied out of the first round's millions."""
 
     def __init__(self):
-        self.parts, self.live = [], []  # WalkResult; (vertex, hull, failed) masks
-        self.first = None  # the first round's rows by site, once there are many rounds (_FirstRows)
+        self.parts, self.live, self.rows = [], [], []  # WalkResult; (vertex, hull, failed) masks; _PartRows
 
     def replace(self, redo, new: WalkResult) -> None:
         """``new`` holds the events of the discs ``redo`` (a bool per disc) from now on."""
-        if self.first is None and len(self.parts) >= INDEXED_ROUNDS:
-            self.first = _FirstRows(self.parts[0], len(redo))
-        for q, (p, (lv, lh, lf)) in enumerate(zip(self.parts, self.live)):
-            if q == 0 and self.first is not None:
-                lv[self.first.rows(np.flatnonzero(redo), finders=True)] = False
-            else:
-                lv &= ~redo[p.vertex_sites[:, 0]]
+        if len(self.parts) >= INDEXED_ROUNDS:
+            self.rows[0].index_by_site()  # (the first round's millions: many rounds look into them)
+        for p, rows, (lv, lh, lf) in zip(self.parts, self.rows, self.live):
+            lv[rows.found_by(redo)] = False
             lh &= ~redo[p.hull_sites[:, 0]]
             lf &= ~redo[p.failed_discs]
         self.parts.append(new)
+        self.rows.append(_PartRows(new))
         self.live.append(tuple(np.ones(len(x), bool) for x in (new.vertex_t, new.hull_angle, new.failed_discs)))
 
     def focused(self, focus, v, finders=None, owned=False) -> WalkResult:
@@ -607,18 +600,15 @@ class _Events:
         if focus is not None:
             mark = np.zeros(v, bool)
             mark[focus] = True
-            ties = np.concatenate([p.vertex_sites[lv & p.vertex_tie] if q or self.first is None else
-                                   p.vertex_sites[self.first.ties[lv[self.first.ties]]]
-                                   for q, (p, (lv, _, _)) in enumerate(zip(self.parts, self.live))])
+            ties = np.concatenate([p.vertex_sites[rows.ties[lv[rows.ties]]]
+                                   for p, rows, (lv, _, _) in zip(self.parts, self.rows, self.live)])
             while True:
                 grow = ties[mark[ties].any(axis=1)].reshape(-1)
                 grow = grow[~mark[grow]]
                 if not len(grow):
                     break
                 mark[grow] = True
-            keep = [(lambda at: at[k[at]])(self.first.rows(np.flatnonzero(mark)) if q == 0 and self.first is not None
-                                           else _rows_with(p.vertex_sites, mark))
-                    for q, (p, k) in enumerate(zip(self.parts, keep))]
+            keep = [(lambda at: at[k[at]])(rows.with_sites(mark)) for rows, k in zip(self.rows, keep)]
         whole = lambda k: k.dtype == bool and k.all()  # noqa: E731  (a part left whole is not copied)
         return WalkResult.concat([
             p if whole(k) and whole(lh) and whole(lf) else
@@ -631,19 +621,35 @@ class _Events:
 INDEXED_ROUNDS = 3  # rounds after which the first round's rows are indexed by site (hull mode: ~20 rounds)
 
 
-class _FirstRows:
-    """The first round's vertex rows by site (each row under its three sites), and its
-    tie rows: later rounds redo a few cells, and finding their rows in the first round's
-    millions took 50 ms a round (int32 entries: 72 MB at 10^6)."""
+class _PartRows:
+    """A round's vertex rows by site: by a scan of them, or (index_by_site) from an index
+    of each row under its three sites, for the first round's millions that later rounds
+    look into (50 ms a round by scans; the index's int32 entries: 72 MB at 10^6)."""
 
-    def __init__(self, part, n):
-        self.indptr, self.entries = counting_index(part.vertex_sites.reshape(-1), int(part.vertex_sites.max(initial=n)) + 1,
-                                                   np.int32)
+    def __init__(self, part):
+        self.part = part
         self.ties = np.flatnonzero(part.vertex_tie)
+        self.indptr = self.entries = None
 
-    def rows(self, sites, finders=False):
-        """The rows (increasing) with one of ``sites``; ``finders``: only those they found."""
-        sites = sites[sites < len(self.indptr) - 1]
+    def index_by_site(self) -> None:
+        if self.indptr is None:
+            sites = self.part.vertex_sites.reshape(-1)
+            self.indptr, self.entries = counting_index(sites, int(sites.max(initial=0)) + 1, np.int32)
+
+    def with_sites(self, mark):
+        """The rows (increasing) with a site marked (a bool per site) at any corner."""
+        if self.indptr is None:
+            return _rows_with(self.part.vertex_sites, mark)
+        return self._indexed(mark, finders=False)
+
+    def found_by(self, mark):
+        """The rows (increasing) found by a marked disc."""
+        if self.indptr is None:
+            return np.flatnonzero(mark[self.part.vertex_sites[:, 0]])
+        return self._indexed(mark, finders=True)
+
+    def _indexed(self, mark, finders):
+        sites = np.flatnonzero(mark[:len(self.indptr) - 1])
         return _indexed_rows(self.indptr, self.entries, sites, finders)
 
 

@@ -17,7 +17,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 from numba import njit
 
-from gdmesh.geometry.grid import bucket_grid, window
+from gdmesh.geometry.grid import window
 
 EMPTY_RTOL = 1e-8  # of the input size: round-off plus the co-circular merge tolerance
 AREA_RTOL = 1e-9
@@ -102,7 +102,7 @@ def worst_empty_violation(part) -> float:
         rmax = s.radii.max()
         # most circles are small: a bucket grid over the centres answers them; the few
         # whose search square holds many discs (far hull circles) go to a KD-tree
-        worst, rest = _grid_worst(s.centres, s.radii, v, t, rmax, bucket_grid(s.centres), GRID_LIMIT)
+        worst, rest = _grid_worst(s.centres, s.radii, v, t, rmax, s.grid, GRID_LIMIT)
         if len(rest):
             worst = max(worst, _kd_worst(s, v[rest], t[rest], rmax))
     if len(s.offsets):

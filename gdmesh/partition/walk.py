@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from gdmesh.cores import cores, on_cores
+from gdmesh.cores import on_cores, row_spans
 from gdmesh.geometry.hull import ANGLE_TOL as HULL_ANGLE_TOL
 
 TWO_PI = 2.0 * np.pi
@@ -185,14 +185,11 @@ def walk(sites, discs, candidates, hull_mode: bool, max_steps=None,
     if hull_mode and sectors is None:
         from gdmesh.geometry.hull import disc_hull
         sectors = HullSectors.from_hull(disc_hull(sites.centres, sites.radii), sites.n_discs)
-    # a few chunks per core: each is a compiled loop that holds no GIL (small chunks cost
-    # more in their output buffers' fresh pages than they gain)
-    chunk = max(1 << 12, -(-len(discs) // (4 * cores())))
-    starts = range(0, max(len(discs), 1), chunk)
     far = np.zeros(sites.n_discs, bool) if far is None else far
     steps = np.broadcast_to(np.asarray(2 * candidates.shape[1] + 8 if max_steps is None else max_steps, np.int64),
                             (len(discs),))
-    spans = [(s, min(s + chunk, len(discs))) for s in starts]
+    # a few chunks per core (cells differ in work), each a compiled loop that holds no GIL
+    spans = row_spans(len(discs), least=1 << 12, per_core=4)
     # one set of outputs for all chunks, allocated here: a region per chunk, sized for the
     # rows a cell has on average (6) and its largest walk; the regions are then closed up
     # in place. (Buffers of each chunk's step budget, made in the threads and then joined,
@@ -267,8 +264,7 @@ class _Rows:
                 if h0 != at_h:
                     x[at_h:at_h + nh] = x[h0:h0 + nh]
             at_v, at_h = at_v + nv, at_h + nh
-        return WalkResult(self.v_sites[:at_v], self.v_x[:at_v], self.v_t[:at_v], self.v_tie[:at_v],
-                          self.h_sites[:at_h], self.h_angle[:at_h], self.h_kind[:at_h], discs[self.failed])
+        return self.region(0, at_v, 0, at_h, discs, 0)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
