@@ -80,14 +80,17 @@ def test_o_direct_refused_at_open(tmp_path, monkeypatch):
     """A file system without O_DIRECT (tmpfs) refuses the open: the same bytes the usual way."""
     real_open = os.open
 
+    refused = []
+
     def no_direct_open(path, flags, *a):
         if flags & os.O_DIRECT:
+            refused.append(path)
             raise OSError(errno.EINVAL, "Invalid argument")
         return real_open(path, flags, *a)
 
     monkeypatch.setattr(npz.os, "open", no_direct_open)
     write_npz(str(tmp_path / "a.npz"), sample_arrays())
-    assert (tmp_path / "a.npz").read_bytes() == stream_bytes(sample_arrays())
+    assert refused and (tmp_path / "a.npz").read_bytes() == stream_bytes(sample_arrays())
 
 
 @needs_o_direct

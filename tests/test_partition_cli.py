@@ -51,7 +51,7 @@ def test_npz_holds_every_array_with_int32_indices(tmp_path):
     for name, value in want.items():
         assert arr[name].dtype == (np.int32 if value.dtype.kind == "i" else value.dtype), name
         assert np.array_equal(arr[name], value), name
-    assert arr["site_channels"].dtype == np.int32 and arr["site_channels"].size > 1000
+    assert arr["site_channels"].size > 1000  # (a real partition, not a few rows)
 
 
 def test_same_input_gives_byte_identical_files(tmp_path):

@@ -93,6 +93,7 @@ def test_reader_gives_the_same_set_on_the_fast_and_the_slow_path(tmp_path, monke
     for name in ("slow.csv", "bom.csv"):
         slow = read_inclusions(str(tmp_path / name))
         assert same_bits(slow.centres, fast.centres) and same_bits(slow.radii, fast.radii)
+    assert len(taken) == 2 and taken[1] is None  # the comment refused by the scan; the BOM file never offered
 
 
 def test_columns_in_another_order(tmp_path):

@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 from gdmesh.errors import InputError
-from gdmesh.geometry.grid import bucket_grid, window
+from gdmesh.geometry.grid import bucket_grid, grid_balls, window
 from gdmesh.inclusions.model import Box, InclusionSet
 
 #: touching is allowed: a gap down to -TOUCH_RTOL * (r_i + r_j) is a contact, not an overlap
@@ -59,15 +59,13 @@ def close_pairs(centres: np.ndarray, radii: np.ndarray, max_gap: float):
         pairs, gaps = _grid_pairs(centres, radii, reach, few, max_gap, grid)
         rest = np.flatnonzero(~few)
         if len(rest):
-            from scipy.spatial import cKDTree  # here: 0.3 s of start-up that the grid path does without
-
-            near = cKDTree(centres).query_ball_point(centres[rest], reach[rest])
-            other = np.stack([np.repeat(rest, [len(x) for x in near]), np.concatenate(near).astype(np.int64)], 1)
-            other = np.sort(other[other[:, 0] != other[:, 1]], axis=1)
+            # the rest's balls (every disc within reach), their partners after them: a pair
+            # before is found from its first disc, by the grid or by its own ball
+            indptr, near = grid_balls(centres, centres[rest], reach[rest], grid)
+            other = np.stack([np.repeat(rest, np.diff(indptr)), near], 1)
+            other = other[other[:, 0] < other[:, 1]]
             g = np.linalg.norm(centres[other[:, 0]] - centres[other[:, 1]], axis=1) - radii[other].sum(axis=1)
             pairs, gaps = np.concatenate([pairs, other[g <= max_gap]]), np.concatenate([gaps, g[g <= max_gap]])
-            pairs, first = np.unique(pairs, axis=0, return_index=True)
-            gaps = gaps[first]
         order = np.lexsort((pairs[:, 1], pairs[:, 0]))
         return pairs[order], gaps[order]
     from scipy.spatial import cKDTree

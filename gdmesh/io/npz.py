@@ -40,18 +40,13 @@ class _Member:
         # size limit, MAX_SITES, keeps every index below 2^31; checked all the same)
         self.index = value.dtype.kind == "i"
         if self.index:
-            flat = value.reshape(-1)
-            for start in range(0, len(flat), _SLICE):
-                part = flat[start:start + _SLICE]
-                if not (-2**31 <= part.min() and part.max() < 2**31):
-                    raise ValueError(f"{name}: an index does not fit in int32")
             header = {"descr": np.lib.format.dtype_to_descr(np.dtype(np.int32)), "fortran_order": False,
                       "shape": value.shape}
         elif value.dtype.hasobject:
             raise ValueError(f"{name}: an array of Python objects is not stored")
         else:
             header = np.lib.format.header_data_from_array_1_0(value)
-        self.value = value
+        self.value, self.label = value, name
         self.header = _npy_header(header)
         self.size = len(self.header) + (4 * value.size if self.index else value.nbytes)
 
@@ -60,9 +55,10 @@ class _Member:
         if self.index:
             flat = self.value.reshape(-1)
             for start in range(0, len(flat), _SLICE):
-                yield flat[start:start + _SLICE].astype(np.int32)
-        elif self.value.dtype.kind == "U":
-            yield self.value.tobytes()
+                part = flat[start:start + _SLICE]
+                if not (-2**31 <= part.min() and part.max() < 2**31):  # (raised by its CRC, before it is written)
+                    raise ValueError(f"{self.label}: an index does not fit in int32")
+                yield part.astype(np.int32)
         else:
             yield memoryview(self.value.reshape(-1)).cast("B")
 
