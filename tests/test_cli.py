@@ -285,7 +285,7 @@ def test_output_in_a_missing_directory_is_refused_before_the_work(tmp_path, args
     import gdmesh.partition.build as B
 
     worked = lambda *a, **k: pytest.fail("worked before refusing")  # noqa: E731
-    monkeypatch.setattr(B, "_build", worked)
+    monkeypatch.setattr(B, "vertex_events", worked)
     monkeypatch.setattr(G, "generate", worked)
     suffix = {"partition": ".npz", "mesh": ".msh", "plot": ".png", "generate": ".csv"}[args[0]]
     target = tmp_path / "missing" / ("out" + suffix)

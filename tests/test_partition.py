@@ -906,7 +906,7 @@ def test_checks_detect_corruption(what):
 
 
 # --------------------------------------------------------------------------
-# The fast completeness test (vertex circles) and its fallback to the exact one
+# The exact rounds: every disc that rises above a cell's current envelope
 # --------------------------------------------------------------------------
 
 def _bench_lattice(n, seed):
@@ -932,96 +932,118 @@ def _same_partition(p, q):
             assert np.array_equal(a, b), f.name
 
 
-@pytest.mark.parametrize("n,seed,mode", [(2500, 0, "hull"), (2500, 1, "hull"), (900, 2, "box")])
-def test_fast_completeness_gives_the_exact_partition(monkeypatch, n, seed, mode):
-    """The fast rounds (a cell is complete when no site reaches into its vertices' circles)
-    settle without the exact round on the benchmark's lattice in hull mode, and give the
-    partition of the exact rounds, array for array."""
-    import gdmesh.partition.build as B
-
-    c, r, box = _bench_lattice(n, seed)
-    box = box if mode == "box" else None
-    exact = B._build(c, r, box, True, fast=False)
-
-    def no_ball_round(*a, **k):
-        raise AssertionError("the fast rounds fell back on the exact ball round")
-
-    with monkeypatch.context() as mp:
-        mp.setattr(B, "_ball_candidates", no_ball_round)
-        fast = B._build(c, r, box, True, fast=True)
-    _same_partition(fast, exact)
-    check_structure(fast, c, r, box)
-
-
-def test_fast_result_refused_by_its_certificate_is_redone_exactly(monkeypatch):
-    """build_partition: when the fast rounds' result fails (certificate or walks), the exact
-    rounds give the answer."""
-    import gdmesh.partition.build as B
-
-    c, r, _ = _bench_lattice(400, 3)
-    exact = B._build(c, r, None, True, fast=False)
-    real, calls = B._build, []
-
-    def failing_fast(*a, fast):
-        calls.append(fast)
-        if fast:
-            raise B.CertificateError("the partition failed its certificate: (test)")
-        return real(*a, fast=fast)
-
-    monkeypatch.setattr(B, "_build", failing_fast)
-    _same_partition(build_partition(c, r, None), exact)
-    assert calls == [True, False]
-
-
 @pytest.mark.parametrize("mode", ["hull", "box"])
-def test_without_the_circle_test_the_consistency_rounds_still_settle_exactly(monkeypatch, mode):
-    """The layer under the fast test: with 3 candidates per disc and every unsure cell taken as
-    complete (no circle test at all), the walks' mutual confirmation still flags every wrong
-    cell, so that the exact round redoes it: the rounds' result (no certificate fallback here)
-    is the exact partition. (The confirmation alone does not settle them: forbidding the exact
-    round makes this fail.)"""
+def test_exact_rounds_settle_from_three_candidates(monkeypatch, mode):
+    """From walks with only 3 candidates per disc, the exact rounds give the partition of the
+    default rounds, array for array; and again with the conflicts cut to 2 at a time, so that
+    cells go through many cut-down steps (_exact_walks). The benchmark's lattice: in hull mode
+    its cells reach 1e4 spacings out."""
     import gdmesh.partition.build as B
 
     c, r, box = _bench_lattice(2500, 0)
     box = box if mode == "box" else None
-    exact = B._build(c, r, box, True, fast=False)
-    rounds = B._walk_rounds
-    monkeypatch.setattr(B, "_walk_rounds", lambda sites, hull, fast=False: rounds(
-        sites, hull, tiers=(3,), fast=fast, circle_rounds=1))
-    monkeypatch.setattr(B, "_circle_violators", lambda *a: {})
-    _same_partition(B._build(c, r, box, True, fast=True), exact)
+    default = build_partition(c, r, box)
+    rounds, steps = B._walk_rounds, []
+    monkeypatch.setattr(B, "_walk_rounds", lambda sites, hull: rounds(sites, hull, tiers=(3,)))
+    _same_partition(build_partition(c, r, box), default)
+    real = B._envelope_conflicts
+    monkeypatch.setattr(B, "_envelope_conflicts", lambda *a: steps.append(1) or real(*a))
+    monkeypatch.setattr(B, "EXACT_CAP", 2)
+    _same_partition(build_partition(c, r, box), default)
+    assert len(steps) > 4  # cells were cut down in steps
+
+
+def _incomplete_walks(c, r, box, k):
+    """Sites (in spatial order), their extra columns, and walks of every cell with only its
+    k nearest discs (many cells too large), with each cell's reach."""
+    import gdmesh.partition.build as B
+    from gdmesh.geometry.hull import disc_hull
+    from gdmesh.geometry.sites import Sites, spatial_order
+    from gdmesh.partition.walk import HullSectors
+
+    o = spatial_order(c)
+    sites = Sites.build(c[o], r[o], box)
+    n = sites.n_discs
+    hull = None if box is not None else disc_hull(sites.centres, sites.radii)
+    extra = np.tile(n + np.arange(4), (n, 1)) if hull is None else B._hull_neighbours(hull, n)
+    cand, _ = B._candidates(B._Neighbours(sites), sites, np.arange(n), k, extra)
+    res = B._walk_compact(sites, np.arange(n), cand, None if hull is None else HullSectors.from_hull(hull, n))
+    reach = np.zeros(n)
+    np.maximum.at(reach, res.vertex_sites[:, 0], res.vertex_t)
+    return sites, extra, res, reach
+
+
+def _conflict_layout(layout, mode):
+    rng = np.random.default_rng(21)
+    box = Box(0.0, 0.0, 1.0, 1.0)
+    if layout == "lattice":
+        c, r = jittered_lattice(rng, 40)
+    elif layout == "polydisperse 100:1":
+        c, r = random_discs(rng, 150, 100.0)
+    elif layout == "offset 1e5":
+        c, r = jittered_lattice(rng, 14)
+        c, box = c + 1e5, Box(1e5, 1e5, 1e5 + 1.0, 1e5 + 1.0)
+    elif layout == "scaled 1e-3":
+        c, r = jittered_lattice(rng, 14)
+        c, r, box = c * 1e-3, r * 1e-3, Box(0.0, 0.0, 1e-3, 1e-3)
+    elif layout == "small in the gaps":  # a co-circular lattice of large discs, a small one in each gap
+        g = (np.stack(np.meshgrid(np.arange(8), np.arange(8)), -1).reshape(-1, 2) + 0.5) / 8
+        gaps = g[(g[:, 0] < 0.9) & (g[:, 1] < 0.9)] + 1 / 16
+        c, r = np.concatenate([g, gaps]), np.concatenate([np.full(len(g), 0.06), np.full(len(gaps), 0.01)])
+    else:  # collinear centres
+        c = np.stack([np.linspace(0.05, 0.95, 40), np.full(40, 0.5)], 1)
+        r = rng.uniform(0.002, 0.01, 40)
+    return c, r, (box if mode == "box" else None)
+
+
+CONFLICT_LAYOUTS = ["lattice", "polydisperse 100:1", "offset 1e5", "scaled 1e-3", "small in the gaps", "collinear"]
 
 
 @pytest.mark.parametrize("mode", ["hull", "box"])
-def test_circle_violators_match_brute_force(mode):
-    """_circle_violators against every site: walks with only 3 candidates find vertices whose
-    circles other discs (and box sides) reach into; each disc gets exactly those sites."""
-    from gdmesh.geometry.grid import bucket_grid
-
+@pytest.mark.parametrize("layout", CONFLICT_LAYOUTS)
+def test_conflict_lists_are_every_rising_disc_of_the_ball(layout, mode):
+    """_envelope_conflicts passes over whole tiles of the bucket grid by bounds of their
+    discs' sinusoids. Its lists must be those of judging every disc of the ball one by one
+    (_rise), plus the sites of the current boundary and the extra columns; and a list cut
+    to ``cap`` must keep the discs that rise most."""
     import gdmesh.partition.build as B
-    from gdmesh.geometry.sites import Sites
-    from gdmesh.partition.walk import walk
+    from gdmesh.partition.walk import sinusoid
 
-    rng = np.random.default_rng(7)
-    c, r = jittered_lattice(rng, 12)
-    box = Box(0.0, 0.0, 1.0, 1.0) if mode == "box" else None
-    sites = Sites.build(c, r, box)
-    n = len(r)
-    tree = cKDTree(c)
-    _, idx = tree.query(c, 4)
-    cand = idx[:, 1:]
-    if box is not None:
-        cand = np.concatenate([cand, np.tile(n + np.arange(4), (n, 1))], axis=1)
-    res = walk(sites, np.arange(n), cand, hull_mode=box is None)
-    got = B._circle_violators(bucket_grid(sites.centres), sites, res, np.arange(n))
-    want = {}
-    for (i, j, k), x, t in zip(res.vertex_sites, res.vertex_x, res.vertex_t):
-        gaps = [(m, site_distance(x, m, c, r, box)) for m in range(sites.n_sites)]
-        inside = {m for m, g in gaps if g < t - 1e-9 * t - 1e-12 * sites.scale and m not in (i, j, k)}
-        if inside:
-            want.setdefault(int(i), set()).update(inside)
-    assert got == want
-    assert len(want) > 10  # the 3-candidate walks are wrong often enough for this to mean something
+    c, r, box = _conflict_layout(layout, mode)
+    sites, extra, res, reach = _incomplete_walks(c, r, box, 3)
+    n = sites.n_discs
+    todo = np.arange(n)
+    indptr, items, capped = B._envelope_conflicts(sites, res, todo, reach, extra)
+    assert not capped.any()
+    cap_ptr, cap_items, cap_capped = B._envelope_conflicts(sites, res, todo, reach, extra, 4)
+    ang, after, lo, hi, failed = B._boundaries(sites, res, todo)
+    radius = sites.radii + 2 * reach * (1 + 1e-9) + sites.radii.max() + 1e-9 * sites.scale
+    args = (sites.centres, sites.radii, sites.normals, sites.offsets, n)
+    cells = todo if n <= 400 else np.random.default_rng(0).choice(n, 120, replace=False)
+    rising = 0
+    for d in cells:
+        fixed = set(extra[d][extra[d] >= 0].tolist())
+        ball = [j for j in range(n) if j != d and np.hypot(*(sites.centres[j] - sites.centres[d])) <= radius[d]]
+        if failed[d] or hi[d] == lo[d]:
+            want = fixed | set(ball)
+        else:
+            pieces = B._envelope_pieces(*args, d, ang[lo[d]:hi[d]], after[lo[d]:hi[d]])
+            rise = {j: B._rise(pieces, *sinusoid(*args, d, j)) for j in ball}
+            up = {j for j, v in rise.items() if v >= 0}
+            fixed |= set(after[lo[d]:hi[d]][after[lo[d]:hi[d]] >= 0].tolist())
+            want = fixed | up
+            rising += len(up - fixed)
+            got_cut = set(cap_items[cap_ptr[d]:cap_ptr[d + 1]].tolist())
+            assert cap_capped[d] == (len(up) > 4)
+            if cap_capped[d]:
+                fourth = sorted(rise[j] for j in up)[-4]  # the cut keeps the 4 that rise most
+                assert fixed <= got_cut <= fixed | up
+                assert {j for j in up if rise[j] > fourth} <= got_cut
+                assert all(rise[j] <= fourth for j in up - got_cut)
+            else:
+                assert got_cut == want
+        assert items[indptr[d]:indptr[d + 1]].tolist() == sorted(want), d
+    assert rising > len(cells) // 4  # the 3-candidate walks leave many discs above their envelopes
 
 
 def few_walk_rows(sites, cand, box):
@@ -1047,11 +1069,11 @@ def test_envelope_conflicts_keep_every_true_neighbour(mode):
     n = len(r)
     _, idx = cKDTree(c).query(c, 4)
     few = idx[:, 1:] if box is None else np.concatenate([idx[:, 1:], np.tile(n + np.arange(4), (n, 1))], 1)
-    events = B._Events()
-    events.replace(np.ones(n, bool), walk(sites, np.arange(n), few, hull_mode=box is None))
+    cur = walk(sites, np.arange(n), few, hull_mode=box is None)
     every = np.array([[m for m in range(sites.n_sites) if m != d] for d in range(n)])
-    lists = [np.arange(sites.n_sites)] * n  # (each with the disc itself: it is never kept)
-    cut = B._pad(B._envelope_conflicts(sites, events, np.arange(n), lists, np.full((n, 0), -1)))
+    sides = np.tile(n + np.arange(len(sites.offsets)), (n, 1))  # (as _walk_rounds gives them)
+    indptr, items, _ = B._envelope_conflicts(sites, cur, np.arange(n), np.full(n, np.inf), sides)
+    cut = B._pad([items[indptr[d]:indptr[d + 1]] for d in range(n)])
     assert not (cut == np.arange(n)[:, None]).any()
     assert np.mean((cut >= 0).sum(axis=1)) < every.shape[1] / 3  # it does cut
     full = walk(sites, np.arange(n), every, hull_mode=box is None)
@@ -1062,28 +1084,6 @@ def test_envelope_conflicts_keep_every_true_neighbour(mode):
     for d in range(n):
         neighbours = set(full.vertex_sites[full.vertex_sites[:, 0] == d, 1:].reshape(-1).tolist())
         assert neighbours <= set(cut[d][cut[d] >= 0].tolist())
-
-
-def test_circle_rounds_that_cycle_go_on_to_the_exact_round(monkeypatch):
-    """A cell the circle test never lets go (here: it always reports a site in its circles)
-    sends the walks to the exact round after three rounds without progress, not after all
-    of them; the result is the exact partition."""
-    import gdmesh.partition.build as B
-
-    c, r, _ = _bench_lattice(400, 4)
-    exact = B._build(c, r, None, True, fast=False)
-    calls = []
-
-    def always_one(tree, sites, res, cells):
-        calls.append(len(cells))
-        return {int(cells[0]): {int((cells[0] + 7) % sites.n_discs)}}
-
-    monkeypatch.setattr(B, "_circle_violators", always_one)
-    rounds = B._walk_rounds
-    monkeypatch.setattr(B, "_walk_rounds", lambda sites, hull, fast=False: rounds(
-        sites, hull, tiers=(3,), fast=fast, circle_rounds=30))
-    _same_partition(B._build(c, r, None, True, fast=True), exact)
-    assert 3 <= len(calls) <= 15  # of 1 + 30 possible
 
 
 def test_confirmation_keys_do_not_overflow_near_the_site_limit():
@@ -1374,47 +1374,6 @@ def test_walk_rows_stay_in_disc_order_when_regions_overflow(monkeypatch, box):
         a, b = getattr(roomy, name), getattr(tight, name)
         assert a.dtype == b.dtype and np.array_equal(a, b), name
     assert len(roomy.vertex_t) > 100000
-
-
-def test_first_round_index_finds_the_rows_a_scan_finds():
-    """After INDEXED_ROUNDS rounds the first round's rows are found by a site index, not a
-    scan: the same rows for any marked sites (finders only, or any of a row's three)."""
-    import gdmesh.partition.build as B
-    from gdmesh.partition.walk import WalkResult
-
-    rng = np.random.default_rng(12)
-    n, m = 300, 5000
-    vs = rng.integers(0, n + 4, (m, 3))
-    none = WalkResult.empty()
-    part = WalkResult(vs, rng.random((m, 2)), rng.random(m), rng.random(m) < 0.1, none.hull_sites, none.hull_angle,
-                      none.hull_kind, none.failed_discs)
-    scan, index = B._PartRows(part), B._PartRows(part)
-    index.index_by_site()
-    assert np.array_equal(index.ties, np.flatnonzero(part.vertex_tie))
-    for size in (0, 1, 7, 150):
-        mark = np.zeros(n + 4, bool)
-        mark[rng.choice(n + 4, size, replace=False)] = True
-        assert np.array_equal(scan.with_sites(mark), np.flatnonzero(mark[vs].any(axis=1)))
-        assert np.array_equal(index.with_sites(mark), scan.with_sites(mark))
-        assert np.array_equal(index.found_by(mark), scan.found_by(mark))
-        assert np.array_equal(scan.found_by(mark), np.flatnonzero(mark[vs[:, 0]]))
-
-
-@pytest.mark.parametrize("box", [Box(0.0, 0.0, 1.0, 1.0), None], ids=["box", "hull"])
-def test_rounds_give_the_same_partition_with_the_first_round_indexed(monkeypatch, box):
-    import gdmesh.partition.build as B
-
-    centres, radii = jittered_lattice(np.random.default_rng(10), 40)
-    monkeypatch.setattr(B, "INDEXED_ROUNDS", 10**6)
-    scanned = build_partition(centres, radii, box)
-    monkeypatch.setattr(B, "INDEXED_ROUNDS", 1)
-    built = []
-    real = B._PartRows.index_by_site
-    monkeypatch.setattr(B._PartRows, "index_by_site", lambda self: built.append(1) or real(self))
-    indexed = build_partition(centres, radii, box)
-    assert built
-    for name in ARRAYS:
-        assert np.array_equal(getattr(indexed, name), getattr(scanned, name)), name
 
 
 def test_compiled_caches_are_cleared_when_any_source_changes(tmp_path):

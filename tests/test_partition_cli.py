@@ -75,7 +75,7 @@ def test_check_prints_the_certificate_and_stdout_is_json(tmp_path):
 def test_bad_suffix_is_refused_before_any_work(tmp_path, monkeypatch):
     import gdmesh.partition.build as B
 
-    monkeypatch.setattr(B, "_build", lambda *a, **k: pytest.fail("partitioned before refusing the suffix"))
+    monkeypatch.setattr(B, "vertex_events", lambda *a, **k: pytest.fail("partitioned before refusing the suffix"))
     out = tmp_path / "p.txt"
     result = CliRunner().invoke(cli, ["partition", str(SAMPLES / "unit_cell.json"), "-o", str(out)])
     assert result.exit_code == 2 and not out.exists()

@@ -7,23 +7,24 @@ The walks are exact for the sites they are given; a cell is complete when
 every site that could still reach it was a candidate: a site m borders cell i
 only if gap(i, m) <= 2 t at some point of i's boundary, and t along a cell
 boundary is largest at its vertices, so "all sites with gap < 2 max t" is
-enough. Discs whose candidate list may have missed such a site, whose vertices
-their neighbours did not find, or whose walk did not close are walked again:
-first with the sites that reach into their vertices' circles (fast; see
-_walk_rounds), at last with the exact neighbourhood. The certificate then
-checks the result globally, and a fast result it refuses is redone exactly.
+enough. Discs whose nearest discs do not show their cell complete, whose
+vertices their neighbours did not find, or whose walk did not close are walked
+again with every site that rises above their current envelope (exact: the
+current cell holds the true one; see _exact_walks). The certificate then
+checks the result globally.
 """
 
 from __future__ import annotations
 
 import logging
+import time
 
 import numpy as np
 from numba import njit
 
 from gdmesh.cores import cores, on_cores, row_spans
 from gdmesh.errors import CertificateError, InputError
-from gdmesh.geometry.grid import cell_of, counting_index, grid_balls
+from gdmesh.geometry.grid import cell_of, window
 from gdmesh.geometry.hull import disc_hull
 from gdmesh.geometry.sites import Sites, spatial_order
 from gdmesh.partition.assemble import (MAX_SITES, assemble_channels, assemble_triangles, canonical_triples, close_clusters,
@@ -36,36 +37,23 @@ from gdmesh.partition.walk import TWO_PI, HullSectors, WalkResult, sinusoid, wal
 log = logging.getLogger("gdmesh")
 
 
-
 def build_partition(centres, radii, box=None, check: bool = True) -> Partition:
     """The generalized Delaunay partition of discs in ``box`` (a Box) or their hull.
 
     The work runs on the discs in a space-filling-curve order (neighbours close
     in memory, as CGAL's spatial sort does); the result refers to the input order.
-    First with the fast completeness test for far-reaching cells (their vertices'
-    circles, see _walk_rounds); if that result fails its certificate, again with
-    the exact one (every disc within twice a cell's reach).
+    With ``check``, the result is certified (certify) or refused (CertificateError).
     """
     n_sites = len(np.reshape(radii, -1)) + (4 if box is not None else 0)
     if n_sites > MAX_SITES:
         raise InputError(f"{n_sites} sites: the partition handles at most {MAX_SITES} (its triangle keys "
                          "are 64-bit integers of three site numbers)")
-    if not check:
-        return _build(centres, radii, box, check, fast=False)
-    try:
-        return _build(centres, radii, box, check, fast=True)
-    except CertificateError as exc:
-        log.debug("partition: %s; again with the exact completeness test", exc)
-        return _build(centres, radii, box, check, fast=False)
-
-
-def _build(centres, radii, box, check, fast) -> Partition:
     centres, radii = np.asarray(centres, float).reshape(-1, 2), np.asarray(radii, float).reshape(-1)
     order = spatial_order(centres)
     sites = Sites.build(centres[order], radii[order], box)
     label = np.concatenate([order, len(radii) + np.arange(len(sites.offsets))])  # internal -> input site
     hull = None if box is not None else disc_hull(sites.centres, sites.radii)
-    events = vertex_events(sites, hull, fast)
+    events = vertex_events(sites, hull)
     tri = assemble_triangles(sites, events, label)
     ch = assemble_channels(sites, tri, hull, events, label)
     del events
@@ -345,57 +333,80 @@ def _valid_first(cand, width, out):
             out[r, c] = row[k - 1 - c]
 
 
-def _ball_candidates(grid, sites, discs, reach, chunk=1 << 12):
-    """Every disc whose surface gap to each of ``discs`` is below twice its reach (exact),
-    as a list per disc; it may hold the disc itself (``grid``: the discs'). Where the ball
-    holds the whole data (a far hull vertex's cell) the list is one shared array of every
-    disc: no query, no copy."""
-    radius = sites.radii[discs] + 2 * reach * (1 + 1e-9) + sites.radii.max() + 1e-9 * sites.scale
-    lo, hi = sites.centres.min(axis=0), sites.centres.max(axis=0)
-    gap = np.maximum(np.abs(sites.centres[discs] - lo), np.abs(hi - sites.centres[discs]))
-    every = np.hypot(gap[:, 0], gap[:, 1]) * (1 + 1e-12) < radius
-    lists = [np.arange(sites.n_discs)] * len(discs)
-    ask = np.flatnonzero(~every)
-    for start in range(0, len(ask), chunk):
-        rows = ask[start:start + chunk]
-        indptr, near = grid_balls(sites.centres, sites.centres[discs[rows]], radius[rows], grid)
-        for q, r in enumerate(rows):
-            lists[r] = near[indptr[q]:indptr[q + 1]]
-    return lists
-
-
-def _padded_groups(lists, budget=1 << 22):
-    """Candidate lists as (rows, padded candidates) groups of similar width, each of at
-    most ``budget`` entries where it can, so that a few long lists do not pad every row."""
-    size = np.array([len(x) for x in lists], np.int64)
-    order = np.argsort(size, kind="stable")
+def _padded_groups(indptr, items, rows, budget=1 << 22):
+    """The lists ``rows`` of a CSR as (rows, padded lists) groups of similar width, each of
+    at most ``budget`` entries where it can, so that a few long lists do not pad every row."""
+    size = np.diff(indptr)
+    order = rows[np.argsort(size[rows], kind="stable")]
     groups, start = [], 0
     while start < len(order):
         stop = start + 1
         while stop < len(order) and (stop - start + 1) * size[order[stop]] <= budget:
             stop += 1
-        rows = order[start:stop]
-        groups.append((rows, _pad([lists[r] for r in rows], max(int(size[rows].max()), 1))))
+        group = order[start:stop]
+        groups.append((group, _csr_rows(indptr, items, group, max(int(size[group].max()), 1))))
         start = stop
     return groups
 
 
-def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30):
-    """Walk every cell, then walk again (with more candidates) the cells that
-    cannot yet be shown complete or that disagree with their neighbours.
-    The last round takes, for each cell left, every disc within twice its reach
-    that rises above its current envelope (_envelope_conflicts).
+def _walk_groups(sites, cells, groups, required, sectors, far):
+    """The walks of cells[rows] with candidates ``cand``, for each (rows, cand) of ``groups``,
+    each with the sites ``required`` gives it too (disc -> sites)."""
+    parts = []
+    for rows, cand in groups:
+        if required:
+            cand = np.concatenate([cand, _pad([sorted(required.get(int(d), ())) for d in cells[rows]])], axis=1)
+        parts.append(_walk_compact(sites, cells[rows], cand, sectors, far))
+    return WalkResult.concat(parts) if parts else WalkResult.empty()
 
-    ``fast``: before that, a cell that the nearest discs cannot show complete is
-    taken as complete when no site reaches into the circle of any of its
-    vertices (and walked again with those that do). A site bordering the true
-    cell at x meets the circle C(x), and C(x) lies in C(y) for y farther out on
-    the same ray, so it meets a circle of the walked boundary; but between two
-    vertices it may reach an edge's interior only (Karavelas and Yvinec's
-    interior conflict), so this is not a proof: the certificate decides, and
-    build_partition falls back to the exact rounds. On lattices in hull mode
-    twice the reach of cells whose vertices are 1e4 spacings out is every disc;
-    the circles of those vertices meet the data in a thin strip only."""
+
+EXACT_CAP = 64  # envelope conflicts walked with at once; a cell with more is cut down by them first
+EXACT_STEPS = 16  # ... at most this many times, then walked with all
+
+
+def _exact_walks(sites, cur, cells, reach, extra, required, sectors, far):
+    """The exact round: each cell walked with its envelope conflicts (_envelope_conflicts)
+    in ``cur``, its current walks. A cell with more than EXACT_CAP of them is first walked
+    with the EXACT_CAP that rise most and the sites of its boundary: that cell is smaller
+    and still holds the true one, and its own conflicts are fewer. A far hull cell (a wedge
+    1e4-1e6 spacings long) cut by thousands of discs along the hull is so cut down in a few
+    steps, instead of walked with all of them."""
+    n = sites.n_discs
+    parts = []
+    for step in range(EXACT_STEPS):
+        indptr, items, capped = _envelope_conflicts(sites, cur, cells, reach, extra,
+                                                    EXACT_CAP if step < EXACT_STEPS - 1 else -1)
+        parts.append(_walk_groups(sites, cells, _padded_groups(indptr, items, np.flatnonzero(~capped)),
+                                  required, sectors, far))
+        if not capped.any():
+            break
+        cur = _walk_groups(sites, cells, _padded_groups(indptr, items, np.flatnonzero(capped)), required, sectors, far)
+        cells = cells[capped]
+        reach_all = np.zeros(n)
+        np.maximum.at(reach_all, cur.vertex_sites[:, 0], cur.vertex_t)
+        reach = reach_all[cells]
+    return WalkResult.concat(parts)
+
+
+@njit(cache=True, nogil=True)
+def _csr_rows(indptr, items, rows, width):
+    """The lists ``rows`` of a CSR as rows of ``width`` columns, -1 padded."""
+    out = np.full((len(rows), width), -1, np.int64)
+    for q in range(len(rows)):
+        a, b = indptr[rows[q]], indptr[rows[q] + 1]
+        out[q, :b - a] = items[a:b]
+    return out
+
+
+EXACT_ROUNDS = 6  # rounds after the nearest discs' (hull and box lattices settle in 1-3)
+
+
+def _walk_rounds(sites, hull, tiers=(10,)):
+    """Walk every cell with its nearest discs (a round per count in ``tiers``), then walk
+    again, in exact rounds, the cells that cannot yet be shown complete or that disagree
+    with their neighbours: each with every disc within twice its reach that rises above its
+    current envelope (_exact_walks). A cell so walked is the true one; its neighbours that
+    did not find its new vertices are walked again in the next round."""
     n = sites.n_discs
     near = _Neighbours(sites)
     if hull is None:
@@ -408,26 +419,18 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
     events = _Events()
     required: dict = {}
     reach_all = np.zeros(n)
-    violators: dict = {}  # disc -> sites that reach into its vertices' circles (kept as candidates)
-    rounds = list(tiers) + [tiers[-1]] * (circle_rounds if fast else 0) + [None] * 4
-    first_exact = rounds.index(None)
-    best, stalled = np.inf, 0  # circle rounds that left no fewer cells to redo than the best yet
-    round_ = -1
-    while round_ + 1 < len(rounds):
-        round_ += 1
-        tier = rounds[round_]
+    rounds = list(tiers) + [None] * EXACT_ROUNDS
+    for round_, tier in enumerate(rounds):
+        started = time.perf_counter()
         if tier is None:
-            ball = _ball_candidates(near.grid, sites, todo, reach_all[todo])
-            groups, bound = _padded_groups(_envelope_conflicts(sites, events, todo, ball, extra)), np.full(len(todo), np.inf)
+            mine = np.zeros(n, bool)
+            mine[todo] = True
+            new = _exact_walks(sites, events.focused(None, sites.n_sites, finders=mine), todo, reach_all[todo], extra,
+                               required, sectors, far)
+            bound = np.full(len(todo), np.inf)
         else:
             cand, bound = _candidates(near, sites, todo, tier, extra)
-            groups = [(np.arange(len(todo)), cand)]
-        parts = []
-        for rows, cand in groups:
-            if required:
-                cand = np.concatenate([cand, _pad([sorted(required.get(int(d), ())) for d in todo[rows]])], axis=1)
-            parts.append(_walk_compact(sites, todo[rows], cand, sectors, far))
-        new = WalkResult.concat(parts)
+            new = _walk_groups(sites, todo, [(np.arange(len(todo)), cand)], required, sectors, far)
         redo = np.zeros(n, bool)
         redo[todo] = True
         events.replace(redo, new)
@@ -440,15 +443,8 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
         reach = np.zeros(n)
         np.maximum.at(reach, new.vertex_sites[:, 0], new.vertex_t)
         reach_all[todo] = reach[todo]
-        reach = reach[todo]
         # complete: no site left out can come within twice the largest vertex circle
-        unsure = bound < 2 * reach * (1 + 1e-9) + 1e-12 * sites.scale
-        if fast and tier is not None and round_ >= len(tiers) - 1 and unsure.any():
-            # (hull cells too: their far vertices are where the walks disagree most)
-            found = _circle_violators(near.grid, sites, new, todo[unsure])
-            for d, vs in found.items():
-                violators.setdefault(d, set()).update(vs)
-            unsure[unsure] = np.isin(todo[unsure], list(found))  # no site reaches in: taken as complete
+        unsure = bound < 2 * reach[todo] * (1 + 1e-9) + 1e-12 * sites.scale
         if hull is not None:  # unbounded cells rest on the hull neighbours and the certificate
             unsure &= np.isin(todo, hull.sites, invert=True)
         again = np.zeros(n, bool)
@@ -456,43 +452,55 @@ def _walk_rounds(sites, hull, tiers=(10, 32, 128), fast=False, circle_rounds=30)
         again[new.failed_discs] = True
         required = _unconfirmed(sites, events.focused(None if round_ == 0 else todo, sites.n_sites), hull)
         again[list(required)] = True
-        log.debug("partition: round %d: %d unsure, %d failed, %d unconfirmed", round_, int(unsure.sum()),
-                  len(new.failed_discs), len(required))
-        for d, vs in violators.items():
-            required.setdefault(d, set()).update(vs)
+        log.debug("partition: round %d (%.2f s): %d unsure, %d failed, %d unconfirmed", round_,
+                  time.perf_counter() - started, int(unsure.sum()), len(new.failed_discs), len(required))
         if not again.any():
             return events.focused(None, sites.n_sites, owned=True)
-        if round_ == len(rounds) - 1:
-            break
         todo = np.flatnonzero(again)
-        if len(tiers) <= round_ < first_exact:
-            # the circle rounds can cycle where far vertices are computed differently by
-            # their discs (near-collinear hull sides): the exact rounds settle those
-            stalled = stalled + 1 if len(todo) >= best else 0
-            best = min(best, len(todo))
-            if stalled >= 3:
-                round_ = first_exact - 1
-        nxt = rounds[round_ + 1]
-        log.debug("partition: %d cells walked again with %s", len(todo),
-                  f"their {nxt} nearest discs" if nxt else "every disc within twice their reach")
+        if round_ + 1 < len(rounds):
+            nxt = rounds[round_ + 1]
+            log.debug("partition: %d cells walked again with %s", len(todo),
+                      f"their {nxt} nearest discs" if nxt else "the discs that rise above their envelope")
     raise CertificateError("the boundary walks did not settle (inconsistent vertices remain)")
 
 
-def _envelope_conflicts(sites, events, todo, lists, extra):
-    """The exact round's candidates of each of ``todo`` (``lists``: every disc within twice
-    the cell's reach), cut to those that matter: the sites of the cell's current boundary,
-    and those whose sinusoid rises above its current envelope somewhere (to a relative
-    1e-9). Exact: the current cell holds the true one, so a site of the true boundary not
-    on the current one is above the current envelope where it borders, or ties with it. A
-    cell whose walk did not close keeps them all; the extra columns (hull neighbours, box
-    sides) stay. On every core (the lists of far cells are every disc)."""
+def _envelope_conflicts(sites, cur, todo, reach, extra, cap=-1):
+    """The exact round's candidates of each of ``todo`` (CSR: indptr, items): every disc
+    within twice the cell's ``reach`` whose sinusoid rises above its current envelope (its
+    walks in ``cur``) somewhere (to a relative 1e-9), the sites of its current boundary, and
+    its extra columns (hull neighbours, box sides). Exact: the current cell holds the true
+    one, so a site of the true boundary not on the current one is above the current envelope
+    where it borders, or ties with it. A cell whose walk did not close keeps every disc of
+    the ball. With ``cap`` >= 0, a cell with more rising discs keeps the ``cap`` that rise
+    most (``capped``, the third output).
+
+    The discs are found through the bucket grid, tile by tile (_conflict_lists): a tile none
+    of whose discs can rise above the envelope is passed over whole. The ball of a far hull
+    vertex's cell is every disc, but its envelope rises above the data in a thin strip only."""
     n = sites.n_discs
-    mine = np.zeros(n, bool)
-    mine[todo] = True
-    cur = events.focused(None, sites.n_sites, finders=mine)
-    failed = np.zeros(n, bool)
+    ang, after, lo, hi, failed = _boundaries(sites, cur, todo)
+    radius = sites.radii[todo] + 2 * reach * (1 + 1e-9) + sites.radii.max() + 1e-9 * sites.scale
+    todo = np.asarray(todo, np.int64)
+    extra = np.ascontiguousarray(extra, np.int64)
+    r_lo, r_hi = float(sites.radii.min()), float(sites.radii.max())
+    capped = np.zeros(len(todo), np.bool_)
+    parts = on_cores(lambda span: _conflict_lists(
+        sites.centres, sites.radii, sites.normals, sites.offsets, n, sites.grid, r_lo, r_hi,
+        todo[span[0]:span[1]], radius[span[0]:span[1]], lo[span[0]:span[1]], hi[span[0]:span[1]], ang, after,
+        failed, extra, cap, capped[span[0]:span[1]]), row_spans(len(todo), least=256, per_core=4))
+    indptr, base = [np.zeros(1, np.int64)], 0
+    for ptr, items in parts:
+        indptr.append(ptr[1:] + base)
+        base += len(items)
+    return np.concatenate(indptr), np.concatenate([items for _, items in parts]), capped
+
+
+def _boundaries(sites, cur, todo):
+    """Each cell's current boundary, from its walks in ``cur``: (angle, the site after it or -1
+    where the cell is unbounded), sorted by disc and angle; cell todo[r]'s are [lo[r], hi[r]).
+    Also whether each disc's walk failed (a bool per disc)."""
+    failed = np.zeros(sites.n_discs, bool)
     failed[cur.failed_discs] = True
-    # each cell's boundary: (angle, the site after it or -1 where the cell is unbounded)
     d_v = cur.vertex_sites[:, 0]
     u = cur.vertex_x - sites.centres[d_v]
     disc = np.concatenate([d_v, cur.hull_sites[:, 0]])
@@ -500,64 +508,190 @@ def _envelope_conflicts(sites, events, todo, lists, extra):
     after = np.concatenate([cur.vertex_sites[:, 2], np.where(cur.hull_kind > 0, -1, cur.hull_sites[:, 1])])
     o = np.lexsort((ang, disc))
     disc, ang, after = disc[o], ang[o], after[o]
-    lo = np.searchsorted(disc, todo)
-    hi = np.searchsorted(disc, todo, side="right")
-    hits = [np.zeros(len(c), np.bool_) for c in lists]  # (made here, not in the threads)
+    return ang, after, np.searchsorted(disc, todo), np.searchsorted(disc, todo, side="right"), failed
 
-    def judge(r):
-        d = int(todo[r])
-        own = extra[d][extra[d] >= 0]
-        if failed[d] or hi[r] == lo[r]:  # (as a set: a hull neighbour twice made false ties)
-            return np.union1d(lists[r][lists[r] != d], own)
-        s0, site = ang[lo[r]:hi[r]], after[lo[r]:hi[r]]
-        _rises_above(sites.centres, sites.radii, sites.normals, sites.offsets, n, d, lists[r], s0,
-                     np.r_[s0[1:], s0[0] + TWO_PI], site, hits[r])
-        return np.union1d(np.union1d(lists[r][hits[r]], site[site >= 0]), own)
 
-    return on_cores(judge, range(len(todo)))
+TILES = (64, 8)  # buckets a side of the tiles judged whole before their smaller tiles and buckets
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _rises_above(centres, radii, normals, offsets, n, d, cand, s0, s1, after, hit):
-    """Which candidates' sinusoids (seen from disc d; d itself is none) rise above the
-    envelope whose piece e runs from s0[e] to s1[e] on the sinusoid of site after[e]
-    (-1: unbounded, 1/rho = 0), to a relative 1e-9, into ``hit``. Pieces of more than pi
-    are halved: on at most pi a sinusoid's extremes are at the ends or at its crest."""
-    m = len(cand)
-    # the pieces: (ends, the envelope's sinusoid, its lowest value on the piece)
-    pieces = []
-    for e in range(len(s0)):
+def _conflict_lists(centres, radii, normals, offsets, n, grid, r_lo, r_hi, cells, radius, lo, hi, ang, after,
+                    failed, extra, cap, capped):
+    """_envelope_conflicts for a span of cells: (indptr, items), each list sorted and unique."""
+    items = np.empty(1024, np.int64)
+    rise = np.empty(1024)  # (how far each rises: the largest are kept under a cap)
+    indptr = np.zeros(len(cells) + 1, np.int64)
+    q = 0
+    h = grid.h
+    pad = 1e-6 * h + 1e-14 * (abs(grid.x0) + abs(grid.y0) + (grid.nx + grid.ny) * h)  # cells' round-off
+    for r in range(len(cells)):
+        d = cells[r]
+        a = indptr[r]
+        x, y = centres[d, 0], centres[d, 1]
+        whole = failed[d] or hi[r] == lo[r]
+        pieces = _envelope_pieces(centres, radii, normals, offsets, n, d, ang[lo[r]:hi[r]], after[lo[r]:hi[r]])
+        dr_lo, dr_hi = r_lo - radii[d], r_hi - radii[d]
+        ix0, ix1, iy0, iy1, count = window(x, y, radius[r], grid)
+        if count < 0 or not np.isfinite(radius[r]):
+            ix0, ix1, iy0, iy1 = 0, grid.nx - 1, 0, grid.ny - 1
+        for ty in range(iy0 // TILES[0], iy1 // TILES[0] + 1):
+            for tx in range(ix0 // TILES[0], ix1 // TILES[0] + 1):
+                ax0, ax1 = max(tx * TILES[0], ix0), min(tx * TILES[0] + TILES[0] - 1, ix1)
+                ay0, ay1 = max(ty * TILES[0], iy0), min(ty * TILES[0] + TILES[0] - 1, iy1)
+                if not whole and not _tile_rises(pieces, grid, ax0, ax1, ay0, ay1, x, y, pad, dr_lo, dr_hi):
+                    continue
+                for sy in range(ay0 // TILES[1], ay1 // TILES[1] + 1):
+                    for sx in range(ax0 // TILES[1], ax1 // TILES[1] + 1):
+                        bx0, bx1 = max(sx * TILES[1], ax0), min(sx * TILES[1] + TILES[1] - 1, ax1)
+                        by0, by1 = max(sy * TILES[1], ay0), min(sy * TILES[1] + TILES[1] - 1, ay1)
+                        if not whole and not _tile_rises(pieces, grid, bx0, bx1, by0, by1, x, y, pad, dr_lo, dr_hi):
+                            continue
+                        for iy in range(by0, by1 + 1):
+                            for ix in range(bx0, bx1 + 1):
+                                if not whole and not _tile_rises(pieces, grid, ix, ix, iy, iy, x, y, pad, dr_lo, dr_hi):
+                                    continue
+                                c = iy * grid.nx + ix
+                                for p in range(grid.start[c], grid.start[c + 1]):
+                                    j = grid.items[p]
+                                    dx, dy = centres[j, 0] - x, centres[j, 1] - y
+                                    if j == d or np.sqrt(dx * dx + dy * dy) > radius[r]:
+                                        continue
+                                    above = 0.0
+                                    if not whole:
+                                        am, bmx, bmy = sinusoid(centres, radii, normals, offsets, n, d, j)
+                                        above = _rise(pieces, am, bmx, bmy)
+                                        if above < 0:
+                                            continue
+                                    items = _push(items, q, j)
+                                    rise = _push(rise, q, above)
+                                    q += 1
+        if 0 <= cap < q - a and not whole:
+            keep = a + np.argsort(-rise[a:q], kind="mergesort")[:cap]
+            items[a:a + cap] = items[keep]
+            q = a + cap
+            capped[r] = True
+        if not whole:
+            for e in range(lo[r], hi[r]):
+                if after[e] >= 0:
+                    items = _push(items, q, after[e])
+                    q += 1
+        for k in range(extra.shape[1]):
+            if extra[d, k] >= 0:
+                items = _push(items, q, extra[d, k])
+                q += 1
+        # sorted and unique (a hull neighbour twice made false ties)
+        items[a:q].sort()
+        w = a
+        for p in range(a, q):
+            if p == a or items[p] != items[w - 1]:
+                items[w] = items[p]
+                w += 1
+        q = w
+        indptr[r + 1] = q
+    return indptr, items[:q].copy()
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _push(buffer, q, value):
+    """buffer[q] = value, the buffer doubled when too short."""
+    if q >= len(buffer):
+        grown = np.empty(max(2 * len(buffer), q + 1), buffer.dtype)
+        grown[:len(buffer)] = buffer
+        buffer = grown
+    buffer[q] = value
+    return buffer
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _envelope_pieces(centres, radii, normals, offsets, n, d, s0, after):
+    """Disc d's envelope as pieces of at most pi (rows: the ends' unit vectors, the
+    envelope's sinusoid a, bx, by, its size |a| + |b| and its lowest value on the piece):
+    piece e runs from s0[e] to the next angle on the sinusoid of site after[e] (-1:
+    unbounded, 1/rho = 0). On at most pi a sinusoid's extremes are at the ends or its crest."""
+    m = len(s0)
+    count = 0
+    for e in range(m):
+        s1 = s0[e + 1] if e + 1 < m else s0[0] + TWO_PI
+        count += 1 if s1 - s0[e] <= np.pi else 2
+    pieces = np.empty((count, 9))
+    q = 0
+    for e in range(m):
+        s1 = s0[e + 1] if e + 1 < m else s0[0] + TWO_PI
         aj, bjx, bjy = 0.0, 0.0, 0.0
         if after[e] >= 0:
             aj, bjx, bjy = sinusoid(centres, radii, normals, offsets, n, d, after[e])
-        halves = 1 if s1[e] - s0[e] <= np.pi else 2
-        step = (s1[e] - s0[e]) / halves  # (as np.linspace)
+        halves = 1 if s1 - s0[e] <= np.pi else 2
+        step = (s1 - s0[e]) / halves  # (as np.linspace)
         for h in range(halves):
             lo_ = s0[e] + h * step
-            hi_ = s1[e] if h == halves - 1 else s0[e] + (h + 1) * step
+            hi_ = s1 if h == halves - 1 else s0[e] + (h + 1) * step
             u1x, u1y, u2x, u2y = np.cos(lo_), np.sin(lo_), np.cos(hi_), np.sin(hi_)
-            # the envelope's lowest value on the piece: no candidate below it can rise above it
             low = min(aj + bjx * u1x + bjy * u1y, aj + bjx * u2x + bjy * u2y)
             if u1x * -bjy - u1y * -bjx >= 0 and -bjx * u2y - -bjy * u2x >= 0:
                 low = aj - np.hypot(bjx, bjy)
-            pieces.append((u1x, u1y, u2x, u2y, aj, bjx, bjy, abs(aj) + np.hypot(bjx, bjy), low))
-    for k in range(m):
-        hit[k] = False
-        if cand[k] == d:
+            row = pieces[q]
+            row[0], row[1], row[2], row[3], row[4], row[5], row[6] = u1x, u1y, u2x, u2y, aj, bjx, bjy
+            row[7], row[8] = abs(aj) + np.hypot(bjx, bjy), low
+            q += 1
+    return pieces
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _rise(pieces, am, bmx, bmy):
+    """How far the sinusoid (am, bmx, bmy) rises above the envelope ``pieces``, past a margin
+    of a relative 1e-9 (>= 0: it rises above; < 0: it does not)."""
+    nb = np.hypot(bmx, bmy)
+    size_m, top_m = abs(am) + nb, am + nb  # the scale of 1/rho (for the margin); the highest value
+    best = -1.0
+    for e in range(len(pieces)):
+        u1x, u1y, u2x, u2y, aj, bjx, bjy, size_j, low = pieces[e]
+        margin = 1e-9 * (size_m + size_j)
+        if top_m - low < -margin:
             continue
-        am, bmx, bmy = sinusoid(centres, radii, normals, offsets, n, d, cand[k])
-        nb = np.hypot(bmx, bmy)
-        size_m, top_m = abs(am) + nb, am + nb  # the scale of 1/rho (for the margin); the highest value
-        for u1x, u1y, u2x, u2y, aj, bjx, bjy, size_j, low in pieces:
-            if top_m - low < -1e-9 * (size_m + size_j):
-                continue
-            dbx, dby, da = bmx - bjx, bmy - bjy, am - aj
-            high = max(da + dbx * u1x + dby * u1y, da + dbx * u2x + dby * u2y)
-            if u1x * dby - u1y * dbx >= 0 and dbx * u2y - dby * u2x >= 0:  # the crest is on the piece
-                high = da + np.hypot(dbx, dby)
-            if high >= -1e-9 * (size_m + size_j):
-                hit[k] = True
-                break
+        dbx, dby, da = bmx - bjx, bmy - bjy, am - aj
+        high = max(da + dbx * u1x + dby * u1y, da + dbx * u2x + dby * u2y)
+        if u1x * dby - u1y * dbx >= 0 and dbx * u2y - dby * u2x >= 0:  # the crest is on the piece
+            high = da + np.hypot(dbx, dby)
+        if high >= -margin:
+            best = max(best, high + margin)
+    return best
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _tile_rises(pieces, grid, ix0, ix1, iy0, iy1, x, y, pad, dr_lo, dr_hi):
+    """Whether a disc centred in the grid cells [ix0, ix1] x [iy0, iy1], of a radius r_d +
+    [dr_lo, dr_hi], may rise above the envelope of disc d at (x, y) (``pieces``): _rise
+    for bounds of its sinusoid. With delta = its centre - d's and m = |delta|^2 - dr^2, the
+    sinusoid is 2 (dr + delta.u) / m; over the tile dr, delta and m lie in intervals, so a
+    and b lie in a box, whose corners bound (b - b_j).u on a piece. The margin is twice the
+    discs' own, for their largest size 2 / (|delta| - |dr|): a disc the bounds rule out
+    fails _rise with room to spare."""
+    qx0, qx1 = grid.x0 + ix0 * grid.h - x - pad, grid.x0 + (ix1 + 1) * grid.h - x + pad
+    qy0, qy1 = grid.y0 + iy0 * grid.h - y - pad, grid.y0 + (iy1 + 1) * grid.h - y + pad
+    ex = qx0 if qx0 > 0 else (-qx1 if qx1 < 0 else 0.0)
+    ey = qy0 if qy0 > 0 else (-qy1 if qy1 < 0 else 0.0)
+    near, far = np.hypot(ex, ey), np.hypot(max(abs(qx0), abs(qx1)), max(abs(qy0), abs(qy1)))
+    dr = max(abs(dr_lo), abs(dr_hi))
+    gap = near - dr
+    if gap <= 1e-9 * far:  # a disc here may touch d: no bound
+        return True
+    m_lo, m_hi = gap * (near + dr), far * far
+    a_hi = 2 * dr_hi / (m_lo if dr_hi > 0 else m_hi)
+    bx_lo, bx_hi = 2 * qx0 / (m_hi if qx0 > 0 else m_lo), 2 * qx1 / (m_lo if qx1 > 0 else m_hi)
+    by_lo, by_hi = 2 * qy0 / (m_hi if qy0 > 0 else m_lo), 2 * qy1 / (m_lo if qy1 > 0 else m_hi)
+    size = 2 / gap
+    for e in range(len(pieces)):
+        u1x, u1y, u2x, u2y, aj, bjx, bjy, size_j, low = pieces[e]
+        tol = 2e-9 * (size + size_j)
+        for bx in (bx_lo, bx_hi):
+            for by in (by_lo, by_hi):
+                dbx, dby = bx - bjx, by - bjy
+                high = max(dbx * u1x + dby * u1y, dbx * u2x + dby * u2y)
+                if u1x * dby - u1y * dbx >= 0 and dbx * u2y - dby * u2x >= 0:
+                    high = np.hypot(dbx, dby)
+                if a_hi - aj + high >= -tol:
+                    return True
+    return False
 
 
 class _Events:
@@ -566,18 +700,16 @@ class _Events:
     not copied out of the first round's millions."""
 
     def __init__(self):
-        self.parts, self.live, self.rows = [], [], []  # WalkResult; (vertex, hull, failed) masks; _PartRows
+        self.parts, self.live, self.ties = [], [], []  # WalkResult; (vertex, hull, failed) masks; tie rows
 
     def replace(self, redo, new: WalkResult) -> None:
         """``new`` holds the events of the discs ``redo`` (a bool per disc) from now on."""
-        if len(self.parts) >= INDEXED_ROUNDS:
-            self.rows[0].index_by_site()  # (the first round's millions: many rounds look into them)
-        for p, rows, (lv, lh, lf) in zip(self.parts, self.rows, self.live):
-            lv[rows.found_by(redo)] = False
+        for p, (lv, lh, lf) in zip(self.parts, self.live):
+            lv[redo[p.vertex_sites[:, 0]]] = False
             lh &= ~redo[p.hull_sites[:, 0]]
             lf &= ~redo[p.failed_discs]
         self.parts.append(new)
-        self.rows.append(_PartRows(new))
+        self.ties.append(np.flatnonzero(new.vertex_tie))
         self.live.append(tuple(np.ones(len(x), bool) for x in (new.vertex_t, new.hull_angle, new.failed_discs)))
 
     def focused(self, focus, v, finders=None, owned=False) -> WalkResult:
@@ -600,15 +732,14 @@ class _Events:
         if focus is not None:
             mark = np.zeros(v, bool)
             mark[focus] = True
-            ties = np.concatenate([p.vertex_sites[rows.ties[lv[rows.ties]]]
-                                   for p, rows, (lv, _, _) in zip(self.parts, self.rows, self.live)])
+            ties = np.concatenate([p.vertex_sites[at[lv[at]]] for p, at, (lv, _, _) in zip(self.parts, self.ties, self.live)])
             while True:
                 grow = ties[mark[ties].any(axis=1)].reshape(-1)
                 grow = grow[~mark[grow]]
                 if not len(grow):
                     break
                 mark[grow] = True
-            keep = [(lambda at: at[k[at]])(rows.with_sites(mark)) for rows, k in zip(self.rows, keep)]
+            keep = [(lambda at: at[k[at]])(_rows_with(p.vertex_sites, mark)) for p, k in zip(self.parts, keep)]
         whole = lambda k: k.dtype == bool and k.all()  # noqa: E731  (a part left whole is not copied)
         return WalkResult.concat([
             p if whole(k) and whole(lh) and whole(lf) else
@@ -616,56 +747,6 @@ class _Events:
                          (p.vertex_sites[k], p.vertex_x[k], p.vertex_t[k], p.vertex_tie[k])),
                        p.hull_sites[lh], p.hull_angle[lh], p.hull_kind[lh], p.failed_discs[lf])
             for p, k, lh, lf in zip(self.parts, keep, live_h, live_f)])
-
-
-INDEXED_ROUNDS = 3  # rounds after which the first round's rows are indexed by site (hull mode: ~20 rounds)
-
-
-class _PartRows:
-    """A round's vertex rows by site: by a scan of them, or (index_by_site) from an index
-    of each row under its three sites, for the first round's millions that later rounds
-    look into (50 ms a round by scans; the index's int32 entries: 72 MB at 10^6)."""
-
-    def __init__(self, part):
-        self.part = part
-        self.ties = np.flatnonzero(part.vertex_tie)
-        self.indptr = self.entries = None
-
-    def index_by_site(self) -> None:
-        if self.indptr is None:
-            sites = self.part.vertex_sites.reshape(-1)
-            self.indptr, self.entries = counting_index(sites, int(sites.max(initial=0)) + 1, np.int32)
-
-    def with_sites(self, mark):
-        """The rows (increasing) with a site marked (a bool per site) at any corner."""
-        if self.indptr is None:
-            return _rows_with(self.part.vertex_sites, mark)
-        return self._indexed(mark, finders=False)
-
-    def found_by(self, mark):
-        """The rows (increasing) found by a marked disc."""
-        if self.indptr is None:
-            return np.flatnonzero(mark[self.part.vertex_sites[:, 0]])
-        return self._indexed(mark, finders=True)
-
-    def _indexed(self, mark, finders):
-        sites = np.flatnonzero(mark[:len(self.indptr) - 1])
-        return _indexed_rows(self.indptr, self.entries, sites, finders)
-
-
-@njit(cache=True, nogil=True)
-def _indexed_rows(indptr, entries, sites, finders):
-    count = 0
-    for s in sites:
-        count += indptr[s + 1] - indptr[s]
-    out = np.empty(count, np.int64)
-    q = 0
-    for s in sites:
-        for e in entries[indptr[s]:indptr[s + 1]]:
-            if not finders or e % 3 == 0:
-                out[q] = e // 3
-                q += 1
-    return np.unique(out[:q])
 
 
 @njit(cache=True, nogil=True)
@@ -696,29 +777,6 @@ def _compact_rows(keep, sites, x, t, tie):
     return out
 
 
-def _circle_violators(grid, sites, res, cells) -> dict:
-    """Disc -> the sites (not its vertex's own) that reach into the circle of one of the
-    vertices the walk found for it, for the discs ``cells`` (``grid``: the discs')."""
-    n = sites.n_discs
-    sel = np.flatnonzero(np.isin(res.vertex_sites[:, 0], cells))
-    v, t, trip = res.vertex_x[sel], res.vertex_t[sel], res.vertex_sites[sel]
-    tol = 1e-9 * t + 1e-12 * sites.scale
-    indptr, m = grid_balls(sites.centres, v, t + sites.radii.max(), grid)
-    k = np.repeat(np.arange(len(v)), np.diff(indptr))  # (vertex, disc) pairs, flat
-    inside = np.linalg.norm(sites.centres[m] - v[k], axis=1) - sites.radii[m] < t[k] - tol[k]
-    if len(sites.offsets):  # box sides: distance of the circle's centre to each
-        kw, w = np.nonzero(v @ sites.normals.T - sites.offsets < (t - tol)[:, None])
-        k, m = np.concatenate([k[inside], kw]), np.concatenate([m[inside], n + w])
-    else:
-        k, m = k[inside], m[inside]
-    own = (m[:, None] == trip[k]).any(axis=1)
-    disc, m = trip[k[~own], 0], m[~own]
-    out: dict = {}
-    for d, site in zip(disc.tolist(), m.tolist()):  # the violations only (few)
-        out.setdefault(d, set()).add(site)
-    return out
-
-
 def _pad(lists, width=None):
     width = width or max((len(x) for x in lists), default=0)
     out = np.full((len(lists), width), -1)
@@ -727,11 +785,11 @@ def _pad(lists, width=None):
     return out
 
 
-def vertex_events(sites, hull, fast=False) -> WalkResult:
+def vertex_events(sites, hull) -> WalkResult:
     """The settled walks' hull events and the vertex rows triangles are assembled from."""
     if sites.n_discs == 1 and hull is not None:
         return WalkResult.empty()
-    return _walk_rounds(sites, hull, fast=fast)
+    return _walk_rounds(sites, hull)
 
 
 def _sorted_pairs(codes, corner, v):
