@@ -150,3 +150,39 @@ def test_touching_discs_and_translation():
         assert hull_area(c + offset, r) == pytest.approx(a, rel=1e-12)
     assert hull_area(c * 1e-3, r * 1e-3) == pytest.approx(a * 1e-6, rel=1e-12)
     assert hull_area(c[:2], r[:2]) == pytest.approx(math.pi + 4.0, rel=1e-14)
+
+
+@pytest.mark.parametrize("layout", ["uniform", "polydisperse", "lattice", "collinear", "circle", "offset 1e5",
+                                    "few"])
+def test_hull_candidates_are_those_of_the_depth_over_every_disc(layout):
+    """hull_candidates computes depths only near the polygon of the extreme centres; the result
+    must be that of every disc's depth in the centres' hull (within r_i - r_min of its boundary)."""
+    from gdmesh.geometry.hull import hull_candidates
+
+    rng = np.random.default_rng(5)
+    if layout == "uniform":
+        c, r = rng.uniform(0, 1, (5000, 2)), np.full(5000, 1e-3)
+    elif layout == "polydisperse":
+        c, r = rng.uniform(0, 1, (5000, 2)), np.exp(rng.uniform(np.log(1e-4), np.log(1e-2), 5000))
+    elif layout == "lattice":  # many centres on each straight side
+        g = np.stack(np.meshgrid(np.arange(60.0), np.arange(60.0)), -1).reshape(-1, 2)
+        c, r = g, rng.uniform(0.1, 0.4, len(g))
+    elif layout == "collinear":
+        c, r = np.stack([np.linspace(0, 1, 50), np.zeros(50)], 1), rng.uniform(0.001, 0.005, 50)
+    elif layout == "circle":  # every centre on the hull
+        a = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+        c, r = np.stack([np.cos(a), np.sin(a)], 1), rng.uniform(0.001, 0.005, 400)
+    elif layout == "offset 1e5":
+        c, r = rng.uniform(0, 1, (3000, 2)) + 1e5, rng.uniform(1e-4, 3e-3, 3000)
+    else:
+        c, r = rng.uniform(0, 1, (5, 2)), rng.uniform(0.01, 0.02, 5)
+    try:
+        hull = ConvexHull(c)
+    except Exception:  # collinear: every disc may count
+        want = np.arange(len(r))
+    else:
+        depth = (-hull.equations[:, 2][None, :] - c @ hull.equations[:, :2].T).min(axis=1)
+        want = np.flatnonzero(depth <= r - r.min() + 1e-9 * (r.max() + np.abs(c).max()))
+    got = hull_candidates(c, r)
+    assert np.array_equal(got, want)
+    assert len(want) < len(r) or layout in ("collinear", "circle", "few")

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 TWO_PI = 2 * np.pi
 ANGLE_TOL = 1e-9  # an overtaking this far behind is "here": wider than the tie tolerance below
@@ -65,18 +66,64 @@ def hull_candidates(centres, radii) -> np.ndarray:
         return np.arange(n)
     from scipy.spatial import ConvexHull, QhullError  # here: 0.2 s of start-up that box mode does without
 
+    slack = radii - radii.min() + 1e-9 * (radii.max() + np.abs(centres).max())
+    near = _near_extreme_polygon(centres, slack)
     try:
-        hull = ConvexHull(centres)
+        hull = ConvexHull(centres[near])  # (the same hull: near holds every hull vertex)
     except QhullError:  # all centres collinear (or coincident): every disc may count
         return np.arange(n)
     normals, offsets = hull.equations[:, :2], -hull.equations[:, 2]
-    slack = radii - radii.min() + 1e-9 * (radii.max() + np.abs(centres).max())
-    keep = np.zeros(n, bool)
-    for start in range(0, n, 1 << 16):  # depth = min over facets of (offset - n.c)
-        part = slice(start, start + (1 << 16))
+    keep = np.zeros(len(near), bool)
+    for start in range(0, len(near), 1 << 16):  # depth = min over facets of (offset - n.c)
+        part = near[start:start + (1 << 16)]
         depth = (offsets[None, :] - centres[part] @ normals.T).min(axis=1)
-        keep[part] = depth <= slack[part]
-    return np.flatnonzero(keep)
+        keep[start:start + len(part)] = depth <= slack[part]
+    return near[keep]
+
+
+def _near_extreme_polygon(centres, slack):
+    """The centres outside the polygon of the extreme centres in 8 directions, or inside
+    it by at most ``slack`` (and a margin): a superset of those within it of the hull's
+    boundary (that polygon lies inside the hull), holding every hull vertex. At 10^6
+    discs a few thousand, for the hull and its depths (over all: 0.2 s)."""
+    angles = np.arange(8) * (np.pi / 4)
+    extreme = _extreme(centres, np.stack([np.cos(angles), np.sin(angles)], 1))  # counterclockwise on the hull
+    extreme = extreme[np.r_[True, extreme[1:] != extreme[:-1]]]
+    if len(extreme) > 1 and extreme[-1] == extreme[0]:
+        extreme = extreme[:-1]
+    if len(extreme) < 3:
+        return np.arange(len(centres))
+    p = centres[extreme]
+    edge = np.roll(p, -1, axis=0) - p
+    normals = np.stack([edge[:, 1], -edge[:, 0]], 1) / np.hypot(edge[:, 0], edge[:, 1])[:, None]  # outward
+    offsets = np.einsum("ij,ij->i", normals, p)
+    margin = 1e-9 * (np.abs(centres).max() + np.abs(slack).max())
+    return np.flatnonzero(_shallow(centres, normals, offsets, slack + margin))
+
+
+@njit(cache=True, nogil=True)
+def _extreme(points, dirs):
+    """For each direction, the first point furthest along it."""
+    best = np.zeros(len(dirs), np.int64)
+    for k in range(len(dirs)):
+        top = -np.inf
+        for i in range(len(points)):
+            h = points[i, 0] * dirs[k, 0] + points[i, 1] * dirs[k, 1]
+            if h > top:
+                top, best[k] = h, i
+    return best
+
+
+@njit(cache=True, nogil=True)
+def _shallow(points, normals, offsets, slack):
+    """Whether each point's depth in the polygon (min over edges of offset - n.p) is at most its slack."""
+    out = np.empty(len(points), np.bool_)
+    for i in range(len(points)):
+        depth = np.inf
+        for k in range(len(normals)):
+            depth = min(depth, offsets[k] - normals[k, 0] * points[i, 0] - normals[k, 1] * points[i, 1])
+        out[i] = depth <= slack[i]
+    return out
 
 
 def disc_hull(centres, radii) -> DiscHull:
