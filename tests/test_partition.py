@@ -1325,6 +1325,29 @@ def test_walk_does_not_depend_on_its_chunks():
 
 
 @pytest.mark.parametrize("box", [Box(0.0, 0.0, 1.0, 1.0), None], ids=["box", "hull"])
+def test_a_candidate_given_twice_is_walked_once(box):
+    """Candidates repeated in a row (the nearest discs and the required sites overlap) are
+    walked once: the same rows, and no false co-circular ties (a jittered lattice has none)."""
+    import gdmesh.partition.build as B
+    from gdmesh.geometry.hull import disc_hull
+    from gdmesh.geometry.sites import Sites
+    from gdmesh.partition.walk import HullSectors
+
+    centres, radii = jittered_lattice(np.random.default_rng(9), 30)
+    sites = Sites.build(centres, radii, box)
+    n = sites.n_discs
+    extra = np.tile(n + np.arange(4), (n, 1)) if box is not None else B._hull_neighbours(
+        disc_hull(sites.centres, sites.radii), n)
+    sectors = None if box is not None else HullSectors.from_hull(disc_hull(sites.centres, sites.radii), n)
+    cand, _ = B._candidates(B._Neighbours(sites), sites, np.arange(n), 10, extra)
+    once = B._walk_compact(sites, np.arange(n), cand, sectors)
+    twice = B._walk_compact(sites, np.arange(n), np.concatenate([cand, cand[:, ::-1]], axis=1), sectors)
+    assert not once.vertex_tie.any() and len(once.vertex_t) > 4000
+    for name in B.WalkResult.__dataclass_fields__:
+        assert np.array_equal(getattr(once, name), getattr(twice, name)), name
+
+
+@pytest.mark.parametrize("box", [Box(0.0, 0.0, 1.0, 1.0), None], ids=["box", "hull"])
 def test_walk_rows_beyond_their_region_are_walked_again(monkeypatch, box):
     """The walk writes each chunk's rows into a region sized for about 8 vertices a cell;
     with room for one walk only, every chunk overflows and its other discs are walked

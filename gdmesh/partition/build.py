@@ -321,16 +321,23 @@ def _row_widths(cand):
 
 @njit(cache=True, nogil=True)
 def _valid_first(cand, width, out):
-    """Each row's candidates in decreasing order, -1 padding last, into ``out`` (as
-    wide as the widest row, at least one column)."""
+    """Each row's candidates in decreasing order, each once, -1 padding last, into ``out``
+    (as wide as the widest row, at least one column); ``width`` becomes their number. (A
+    site twice takes over twice at one angle: a false co-circular tie, and at 10^6 discs
+    ties by the hundred thousand where the required sites repeat nearest ones.)"""
     k = cand.shape[1]
     out[:] = -1
     row = np.empty(k, np.int64)
     for r in range(len(cand)):
         row[:] = cand[r]
         row.sort()
+        q = 0
         for c in range(width[r]):
-            out[r, c] = row[k - 1 - c]
+            site = row[k - 1 - c]
+            if q == 0 or site != out[r, q - 1]:
+                out[r, q] = site
+                q += 1
+        width[r] = q
 
 
 def _padded_groups(indptr, items, rows, budget=1 << 22):
@@ -512,6 +519,7 @@ def _boundaries(sites, cur, todo):
 
 
 TILES = (64, 8)  # buckets a side of the tiles judged whole before their smaller tiles and buckets
+DIRECT = 64  # a ball of at most this many discs: each judged, no tiles
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -534,21 +542,22 @@ def _conflict_lists(centres, radii, normals, offsets, n, grid, r_lo, r_hi, cells
         ix0, ix1, iy0, iy1, count = window(x, y, radius[r], grid)
         if count < 0 or not np.isfinite(radius[r]):
             ix0, ix1, iy0, iy1 = 0, grid.nx - 1, 0, grid.ny - 1
+        tiles = not whole and not 0 <= count <= DIRECT  # (a few discs: judged one by one, faster)
         for ty in range(iy0 // TILES[0], iy1 // TILES[0] + 1):
             for tx in range(ix0 // TILES[0], ix1 // TILES[0] + 1):
                 ax0, ax1 = max(tx * TILES[0], ix0), min(tx * TILES[0] + TILES[0] - 1, ix1)
                 ay0, ay1 = max(ty * TILES[0], iy0), min(ty * TILES[0] + TILES[0] - 1, iy1)
-                if not whole and not _tile_rises(pieces, grid, ax0, ax1, ay0, ay1, x, y, pad, dr_lo, dr_hi):
+                if tiles and not _tile_rises(pieces, grid, ax0, ax1, ay0, ay1, x, y, pad, dr_lo, dr_hi):
                     continue
                 for sy in range(ay0 // TILES[1], ay1 // TILES[1] + 1):
                     for sx in range(ax0 // TILES[1], ax1 // TILES[1] + 1):
                         bx0, bx1 = max(sx * TILES[1], ax0), min(sx * TILES[1] + TILES[1] - 1, ax1)
                         by0, by1 = max(sy * TILES[1], ay0), min(sy * TILES[1] + TILES[1] - 1, ay1)
-                        if not whole and not _tile_rises(pieces, grid, bx0, bx1, by0, by1, x, y, pad, dr_lo, dr_hi):
+                        if tiles and not _tile_rises(pieces, grid, bx0, bx1, by0, by1, x, y, pad, dr_lo, dr_hi):
                             continue
                         for iy in range(by0, by1 + 1):
                             for ix in range(bx0, bx1 + 1):
-                                if not whole and not _tile_rises(pieces, grid, ix, ix, iy, iy, x, y, pad, dr_lo, dr_hi):
+                                if tiles and not _tile_rises(pieces, grid, ix, ix, iy, iy, x, y, pad, dr_lo, dr_hi):
                                     continue
                                 c = iy * grid.nx + ix
                                 for p in range(grid.start[c], grid.start[c + 1]):
