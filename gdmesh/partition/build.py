@@ -299,45 +299,50 @@ def _with_sides(cand, discs, bound, centres, radii, normals, offsets, n):
 
 def _walk_compact(sites, discs, cand, sectors, far=None):
     """Walk rows with their candidates first, each with a step budget for its own number
-    of them (``sectors``: the hull's, in hull mode; None in a box; ``far``: see walk)."""
-    cand = np.ascontiguousarray(cand, np.int64)
-    width = _row_widths(cand)
-    out = np.empty((len(cand), max(int(width.max(initial=0)), 1)), np.int64)
-    on_cores(lambda span: _valid_first(cand[span[0]:span[1]], width[span[0]:span[1]], out[span[0]:span[1]]),
-             row_spans(len(cand)))
-    cand = out
+    of them (``sectors``: the hull's, in hull mode; None in a box; ``far``: see walk).
+    ``cand`` may be overwritten (the rows are packed in its memory: no fresh pages)."""
+    cand = np.ascontiguousarray(cand, np.int64) if cand.shape[1] else np.full((len(cand), 1), -1)
+    width = np.empty(len(cand), np.int64)
+    on_cores(lambda span: _valid_first(cand[span[0]:span[1]], width[span[0]:span[1]]), row_spans(len(cand)))
+    widest = max(int(width.max(initial=0)), 1)
+    _pack_rows(cand.reshape(-1), cand.shape[1], widest)
+    cand = cand.reshape(-1)[:len(cand) * widest].reshape(len(cand), widest)
     return walk(sites, discs, cand, sectors is not None, max_steps=2 * width + 16, sectors=sectors, far=far)
 
 
 @njit(cache=True, nogil=True)
-def _row_widths(cand):
-    """Each row's number of candidates (not -1)."""
-    width = np.zeros(len(cand), np.int64)
-    for r in range(len(cand)):
-        for c in range(cand.shape[1]):
-            width[r] += cand[r, c] >= 0
-    return width
+def _valid_first(cand, width):
+    """Each row's candidates in decreasing order, each once, -1 padding last, in place;
+    ``width``: their number. (A site twice takes over twice at one angle: a false
+    co-circular tie, and at 10^6 discs ties by the hundred thousand where the required
+    sites repeat nearest ones.)"""
+    m, k = cand.shape
+    for r in range(m):
+        row = cand[r]
+        for c in range(1, k):  # insertion sort, decreasing (-1 padding sinks to the end)
+            x, p = row[c], c
+            while p > 0 and row[p - 1] < x:
+                row[p] = row[p - 1]
+                p -= 1
+            row[p] = x
+        q = 0
+        for c in range(k):
+            if row[c] < 0:
+                break
+            if q == 0 or row[c] != row[q - 1]:
+                row[q] = row[c]
+                q += 1
+        row[q:] = -1
+        width[r] = q
 
 
 @njit(cache=True, nogil=True)
-def _valid_first(cand, width, out):
-    """Each row's candidates in decreasing order, each once, -1 padding last, into ``out``
-    (as wide as the widest row, at least one column); ``width`` becomes their number. (A
-    site twice takes over twice at one angle: a false co-circular tie, and at 10^6 discs
-    ties by the hundred thousand where the required sites repeat nearest ones.)"""
-    k = cand.shape[1]
-    out[:] = -1
-    row = np.empty(k, np.int64)
-    for r in range(len(cand)):
-        row[:] = cand[r]
-        row.sort()
-        q = 0
-        for c in range(width[r]):
-            site = row[k - 1 - c]
-            if q == 0 or site != out[r, q - 1]:
-                out[r, q] = site
-                q += 1
-        width[r] = q
+def _pack_rows(flat, k, widest):
+    """Rows of k columns (flat) packed in place to their first ``widest`` columns. Row r
+    moves down from r k to r widest, never onto a row still unread (in order, one thread)."""
+    for r in range(len(flat) // k):
+        for c in range(widest):
+            flat[r * widest + c] = flat[r * k + c]
 
 
 def _padded_groups(indptr, items, rows, budget=1 << 22):
