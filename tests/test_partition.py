@@ -1340,7 +1340,7 @@ def test_a_candidate_given_twice_is_walked_once(box):
         disc_hull(sites.centres, sites.radii), n)
     sectors = None if box is not None else HullSectors.from_hull(disc_hull(sites.centres, sites.radii), n)
     cand, _ = B._candidates(B._Neighbours(sites), sites, np.arange(n), 10, extra)
-    once = B._walk_compact(sites, np.arange(n), cand, sectors)
+    once = B._walk_compact(sites, np.arange(n), cand.copy(), sectors)  # (it packs its rows in place)
     twice = B._walk_compact(sites, np.arange(n), np.concatenate([cand, cand[:, ::-1]], axis=1), sectors)
     assert not once.vertex_tie.any() and len(once.vertex_t) > 4000
     for name in B.WalkResult.__dataclass_fields__:
