@@ -1110,6 +1110,46 @@ def test_confirmation_keys_do_not_overflow_near_the_site_limit():
     assert B._unconfirmed(SimpleNamespace(n_discs=v - 1, n_sites=v), short, None) == {}  # k is a side
 
 
+@pytest.mark.parametrize("box", [Box(0.0, 0.0, 1.0, 1.0), None], ids=["box", "hull"])
+def test_confirmation_by_lookups_in_the_finders_rows_against_brute_force(box):
+    """_unconfirmed looks each row's two other rotations up in their finders' rows (which the
+    walks give together); with the rows shuffled it sorts every row's code instead. Both must
+    be the brute-force answer, on walks with rows dropped (vertices some disc did not find)."""
+    import gdmesh.partition.build as B
+    from gdmesh.geometry.sites import Sites
+    from gdmesh.partition.walk import WalkResult, walk
+
+    rng = np.random.default_rng(13)
+    centres, radii = jittered_lattice(rng, 25)
+    sites = Sites.build(centres, radii, box)
+    n = sites.n_discs
+    extra = np.tile(n + np.arange(4), (n, 1)) if box is not None else np.full((n, 0), -1)
+    cand, _ = B._candidates(B._Neighbours(sites), sites, np.arange(n), 10, extra)
+    res = walk(sites, np.arange(n), cand, hull_mode=box is None)
+    keep = rng.random(len(res.vertex_t)) > 0.01
+    none = WalkResult.empty()
+
+    def rows(at):
+        return WalkResult(res.vertex_sites[at], res.vertex_x[at], res.vertex_t[at], res.vertex_tie[at],
+                          none.hull_sites, none.hull_angle, none.hull_kind, none.failed_discs)
+
+    found = {tuple(t) for t in res.vertex_sites[keep].tolist()}
+    want: dict = {}
+    for t in found:
+        for rot in ((t[1], t[2], t[0]), (t[2], t[0], t[1])):
+            if rot[0] < n and rot not in found:
+                for m in t:
+                    if m < n:
+                        want.setdefault(m, set()).update(x for x in t if x != m)
+    grouped = np.flatnonzero(keep)
+    shuffled = rng.permutation(grouped)
+    assert B._unfound_codes(res.vertex_sites[grouped], n, sites.n_sites)[1]
+    assert not B._unfound_codes(res.vertex_sites[shuffled], n, sites.n_sites)[1]
+    assert len(want) > 20
+    assert B._unconfirmed(sites, rows(grouped), None) == want
+    assert B._unconfirmed(sites, rows(shuffled), None) == want
+
+
 def test_too_many_sites_is_refused_plainly():
     from gdmesh.errors import InputError
     from gdmesh.partition.build import MAX_SITES

@@ -823,12 +823,16 @@ def _unconfirmed(sites, res, hull) -> dict:
     the others' rows did not change)."""
     n, v = sites.n_discs, sites.n_sites
     vs, vx, vtie = res.vertex_sites, res.vertex_x, res.vertex_tie
-    codes, corner = rotation_codes(vs, v)
     # each disc corner of a vertex must find it (once or more)
-    keys = _short_codes(*_sorted_pairs(codes, corner, v), v, n)
+    keys, grouped = _unfound_codes(vs, n, v)
+    codes = None
+    if not grouped:  # (a disc's rows not together: every row's code, sorted)
+        codes, corner = rotation_codes(vs, v)
+        keys = _short_codes(*_sorted_pairs(codes, corner, v), v, n)
     need: dict = {}
-    tie_keys = np.unique(codes[vtie])
-    if len(tie_keys):
+    if vtie.any():
+        codes = rotation_codes(vs, v)[0] if codes is None else codes
+        tie_keys = np.unique(codes[vtie])
         # co-circular sites: the discs find different triples at one point; it is
         # confirmed when every disc of the polygon found some triple there
         at = np.flatnonzero(np.isin(codes, tie_keys))
@@ -848,6 +852,58 @@ def _unconfirmed(sites, res, hull) -> dict:
             need.setdefault(i, set()).add(j)
             need.setdefault(j, set()).add(i)
     return need
+
+
+def _unfound_codes(vs, n, v):
+    """The codes (sorted, unique) of the vertices a disc of theirs did not find, from each
+    row (i, j, k) found by i: j must have found (j, k, i), and k (k, i, j). By lookups in
+    the finders' own rows, which the walks give together (no sort of the 6e6 rows' codes:
+    at 10^6, 0.35-0.6 s of it fresh pages); ``grouped`` False where a disc's rows are not."""
+    triple_codes(vs[:0], v)  # the overflow check
+    vs = np.ascontiguousarray(vs, np.int64)
+    first, last, grouped = _finder_runs(vs, n)
+    if not grouped:
+        return np.empty(0, np.int64), False
+    parts = on_cores(lambda span: _lookup_unfound(vs, n, v, first, last, span[0], span[1]), row_spans(len(vs)))
+    return np.unique(np.concatenate(parts)), True
+
+
+@njit(cache=True, nogil=True)
+def _finder_runs(vs, n):
+    """Each disc's rows [first, last] (-1: none), and whether each disc's rows are together."""
+    first = np.full(n, -1, np.int64)
+    last = np.full(n, -1, np.int64)
+    for r in range(len(vs)):
+        d = vs[r, 0]
+        if first[d] < 0:
+            first[d] = r
+        elif last[d] != r - 1:
+            return first, last, False
+        last[d] = r
+    return first, last, True
+
+
+@njit(cache=True, nogil=True)
+def _lookup_unfound(vs, n, v, first, last, start, stop):
+    out = np.empty(stop - start, np.int64)
+    q = 0
+    for r in range(start, stop):
+        a, b, c = vs[r, 0], vs[r, 1], vs[r, 2]
+        found = True
+        for x, y, z in ((b, c, a), (c, a, b)):  # the rows the other two would have found
+            if x >= n:
+                continue  # (a box side finds nothing)
+            found = False
+            for s in range(first[x], last[x] + 1 if first[x] >= 0 else 0):
+                if vs[s, 1] == y and vs[s, 2] == z:
+                    found = True
+                    break
+            if not found:
+                break
+        if not found:
+            out[q] = min(min((a * v + b) * v + c, (b * v + c) * v + a), (c * v + a) * v + b)
+            q += 1
+    return out[:q].copy()
 
 
 @njit(cache=True, nogil=True)
