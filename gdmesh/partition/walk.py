@@ -297,7 +297,7 @@ def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode
             return nv, nh, r  # (a walk makes at most one vertex row and two hull rows a step)
         i = discs[r]
         cx, cy, ri = centres[i, 0], centres[i, 1], radii[i]
-        any_valid = False
+        ext = 0  # the columns up to the last candidate (padding after it is never a takeover)
         for k in range(kw):
             c = cand[r, k]
             if c < 0:
@@ -305,15 +305,15 @@ def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode
                 Bx[k] = 0.0
                 By[k] = 0.0
                 continue
-            any_valid = True
+            ext = k + 1
             A[k], Bx[k], By[k] = sinusoid(centres, radii, normals, offsets, n_discs, i, c)
-        if not any_valid:
+        if ext == 0:
             failed[r] = True
             continue
         # start: the direction of the nearest candidate, where its sinusoid is highest
         slot = 0
         best = -np.inf
-        for k in range(kw):
+        for k in range(ext):
             if cand[r, k] >= 0:
                 val = A[k] + math.sqrt(Bx[k] * Bx[k] + By[k] * By[k])
                 if val > best:
@@ -347,7 +347,7 @@ def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode
                 far_thr = 1e-10 * nbj
             kk = -1
             k2 = -1
-            for k in range(kw):
+            for k in range(ext):
                 if cand[r, k] < 0:  # padding: never a takeover
                     pseudo[k] = np.inf
                     continue
