@@ -404,7 +404,9 @@ def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode
             k_sec = -1
             d_sec = 0.0
             if hull_mode:
-                if not has_sec:
+                # (j's 1/rho, aj + bjx at s', changes by at most |b_j| a radian: a takeover nearer
+                # than that is before j's positive arc ends, with no atan2 and acos a step)
+                if not has_sec and not d_best + ANGLE_TOL + 1e-12 < (aj + bjx) / nbj * (1 - 1e-9):
                     phi, w = _positive_arc(aj, Bx[sl], By[sl])
                     d_end = _ahead(phi + w, s)
                     if d_best > d_end:
