@@ -1150,6 +1150,38 @@ def test_confirmation_by_lookups_in_the_finders_rows_against_brute_force(box):
     assert B._unconfirmed(sites, rows(shuffled), None) == want
 
 
+@pytest.mark.parametrize("sizes", [(5000, 300, 40), (30, 3000, 10)], ids=["into round 0", "new arrays"])
+def test_settled_rows_are_the_live_owned_ones_in_order(sizes):
+    """_Events.settled packs the live rows that triangles are built from (found by the smallest
+    site of the vertex, or at a tie) into the first round's buffers where they fit, else into
+    new ones: either way those rows, in round and row order, with the live hull events."""
+    import gdmesh.partition.build as B
+    from gdmesh.partition.walk import WalkResult
+
+    rng = np.random.default_rng(14)
+    n = 400
+    events, parts = B._Events(), []
+    for m in sizes:
+        part = WalkResult(rng.integers(0, n, (m, 3)), rng.random((m, 2)), rng.random(m), rng.random(m) < 0.2,
+                          rng.integers(0, n, (7, 2)), rng.random(7), np.ones(7, np.int8), rng.integers(0, n, 2))
+        redo = np.zeros(n, bool)
+        redo[rng.choice(n, 60, replace=False)] = True
+        events.replace(redo, part)
+        parts.append(part)
+    live = [tuple(x.copy() for x in lv) for lv in events.live]
+    copies = [WalkResult(*(np.copy(a) for a in dataclasses.astuple(p))) for p in parts]  # (settled reuses buffers)
+    got = events.settled()
+    owned = [lv[0] & (p.vertex_tie | ((p.vertex_sites[:, 0] < p.vertex_sites[:, 1]) &
+                                      (p.vertex_sites[:, 0] < p.vertex_sites[:, 2]))) for p, lv in zip(copies, live)]
+    for name, i in (("vertex_sites", 0), ("vertex_x", 1), ("vertex_t", 2), ("vertex_tie", 3)):
+        want = np.concatenate([getattr(p, name)[k] for p, k in zip(copies, owned)])
+        assert np.array_equal(getattr(got, name), want), name
+    for name, i in (("hull_sites", 1), ("hull_angle", 1), ("hull_kind", 1), ("failed_discs", 2)):
+        want = np.concatenate([getattr(p, name)[lv[i]] for p, lv in zip(copies, live)])
+        assert np.array_equal(getattr(got, name), want), name
+    assert np.shares_memory(got.vertex_sites, parts[0].vertex_sites) == (sizes[0] > 1000)  # round 0's rows, or new
+
+
 def test_too_many_sites_is_refused_plainly():
     from gdmesh.errors import InputError
     from gdmesh.partition.build import MAX_SITES

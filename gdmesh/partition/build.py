@@ -16,6 +16,7 @@ checks the result globally.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 
@@ -467,7 +468,7 @@ def _walk_rounds(sites, hull, tiers=(10,)):
         log.debug("partition: round %d (%.2f s): %d unsure, %d failed, %d unconfirmed", round_,
                   time.perf_counter() - started, int(unsure.sum()), len(new.failed_discs), len(required))
         if not again.any():
-            return events.focused(None, sites.n_sites, owned=True)
+            return events.settled()
         todo = np.flatnonzero(again)
         if round_ + 1 < len(rounds):
             nxt = rounds[round_ + 1]
@@ -726,17 +727,30 @@ class _Events:
         self.ties.append(np.flatnonzero(new.vertex_tie))
         self.live.append(tuple(np.ones(len(x), bool) for x in (new.vertex_t, new.hull_angle, new.failed_discs)))
 
-    def focused(self, focus, v, finders=None, owned=False) -> WalkResult:
+    def settled(self) -> WalkResult:
+        """The live hull events and the live vertex rows triangles are assembled from (found
+        by the vertex's smallest site, or at a co-circular tie: assemble_triangles), a third of
+        them, packed into the first round's own rows where they fit (the events are done with:
+        at 10^6 new arrays were 0.1 GB of fresh pages)."""
+        counts = [_owned_rows(lv, p.vertex_sites, p.vertex_tie) for p, (lv, _, _) in zip(self.parts, self.live)]
+        base, total = self.parts[0], sum(counts)
+        into = base if total <= len(base.vertex_t) else WalkResult(
+            np.empty((total, 3), np.int64), np.empty((total, 2)), np.empty(total), np.empty(total, bool),
+            *dataclasses.astuple(WalkResult.empty())[4:])
+        q = 0
+        for p, (lv, _, _) in zip(self.parts, self.live):  # (part 0 first: packed down, in order, onto itself)
+            q = _pack_owned(lv, p.vertex_sites, p.vertex_x, p.vertex_t, p.vertex_tie,
+                            into.vertex_sites, into.vertex_x, into.vertex_t, into.vertex_tie, q)
+        hull = [(p.hull_sites[lh], p.hull_angle[lh], p.hull_kind[lh], p.failed_discs[lf])
+                for p, (_, lh, lf) in zip(self.parts, self.live)]
+        return WalkResult(into.vertex_sites[:q], into.vertex_x[:q], into.vertex_t[:q], into.vertex_tie[:q],
+                          *(np.concatenate([h[k] for h in hull]) for k in range(4)))
+
+    def focused(self, focus, v, finders=None) -> WalkResult:
         """The live events; with ``focus`` (discs) only the vertices with one of them (and all hull
         events), the focus grown along co-circular vertices (a polygon is judged whole); with
-        ``finders`` (a bool per disc) only the events those discs found; with ``owned`` only the
-        vertex rows triangles are assembled from (found by the vertex's smallest site, or at a
-        co-circular tie: assemble_triangles), a third of them."""
+        ``finders`` (a bool per disc) only the events those discs found."""
         keep = [lv for lv, _, _ in self.live]
-        if owned:
-            keep = [k & (p.vertex_tie | ((p.vertex_sites[:, 0] < p.vertex_sites[:, 1]) &
-                                         (p.vertex_sites[:, 0] < p.vertex_sites[:, 2])))
-                    for k, p in zip(keep, self.parts)]
         live_h = [lh for _, lh, _ in self.live]
         live_f = [lf for _, _, lf in self.live]
         if finders is not None:
@@ -773,6 +787,28 @@ def _rows_with(vertex_sites, mark):
             out[count] = r
             count += 1
     return out[:count].copy()
+
+
+@njit(cache=True, nogil=True)
+def _owned_rows(live, sites, tie):
+    """How many live rows are owned: found by the vertex's smallest site, or at a tie."""
+    count = 0
+    for r in range(len(live)):
+        count += live[r] and (tie[r] or (sites[r, 0] < sites[r, 1] and sites[r, 0] < sites[r, 2]))
+    return count
+
+
+@njit(cache=True, nogil=True)
+def _pack_owned(live, sites, x, t, tie, o_sites, o_x, o_t, o_tie, q):
+    """The owned live rows (_owned_rows) copied to rows q, q + 1, ... of the outputs (which may
+    be the inputs themselves: rows only move down); returns the next free row."""
+    for r in range(len(live)):
+        if live[r] and (tie[r] or (sites[r, 0] < sites[r, 1] and sites[r, 0] < sites[r, 2])):
+            for k in range(3):
+                o_sites[q, k] = sites[r, k]
+            o_x[q, 0], o_x[q, 1], o_t[q], o_tie[q] = x[r, 0], x[r, 1], t[r], tie[r]
+            q += 1
+    return q
 
 
 @njit(cache=True, nogil=True)
