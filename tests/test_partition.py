@@ -1150,11 +1150,10 @@ def test_confirmation_by_lookups_in_the_finders_rows_against_brute_force(box):
     assert B._unconfirmed(sites, rows(shuffled), None) == want
 
 
-@pytest.mark.parametrize("sizes", [(5000, 300, 40), (30, 3000, 10)], ids=["into round 0", "new arrays"])
+@pytest.mark.parametrize("sizes", [(5000, 300, 40), (30, 3000, 10)])
 def test_settled_rows_are_the_live_owned_ones_in_order(sizes):
     """_Events.settled packs the live rows that triangles are built from (found by the smallest
-    site of the vertex, or at a tie) into the first round's buffers where they fit, else into
-    new ones: either way those rows, in round and row order, with the live hull events."""
+    site of the vertex, or at a tie): those rows, in round and row order, with the live hull events."""
     import gdmesh.partition.build as B
     from gdmesh.partition.walk import WalkResult
 
@@ -1168,18 +1167,17 @@ def test_settled_rows_are_the_live_owned_ones_in_order(sizes):
         redo[rng.choice(n, 60, replace=False)] = True
         events.replace(redo, part)
         parts.append(part)
-    live = [tuple(x.copy() for x in lv) for lv in events.live]
-    copies = [WalkResult(*(np.copy(a) for a in dataclasses.astuple(p))) for p in parts]  # (settled reuses buffers)
+    live = events.live
     got = events.settled()
     owned = [lv[0] & (p.vertex_tie | ((p.vertex_sites[:, 0] < p.vertex_sites[:, 1]) &
-                                      (p.vertex_sites[:, 0] < p.vertex_sites[:, 2]))) for p, lv in zip(copies, live)]
-    for name, i in (("vertex_sites", 0), ("vertex_x", 1), ("vertex_t", 2), ("vertex_tie", 3)):
-        want = np.concatenate([getattr(p, name)[k] for p, k in zip(copies, owned)])
+                                      (p.vertex_sites[:, 0] < p.vertex_sites[:, 2]))) for p, lv in zip(parts, live)]
+    for name in ("vertex_sites", "vertex_x", "vertex_t", "vertex_tie"):
+        want = np.concatenate([getattr(p, name)[k] for p, k in zip(parts, owned)])
         assert np.array_equal(getattr(got, name), want), name
     for name, i in (("hull_sites", 1), ("hull_angle", 1), ("hull_kind", 1), ("failed_discs", 2)):
-        want = np.concatenate([getattr(p, name)[lv[i]] for p, lv in zip(copies, live)])
+        want = np.concatenate([getattr(p, name)[lv[i]] for p, lv in zip(parts, live)])
         assert np.array_equal(getattr(got, name), want), name
-    assert np.shares_memory(got.vertex_sites, parts[0].vertex_sites) == (sizes[0] > 1000)  # round 0's rows, or new
+    assert 0 < len(got.vertex_t) < sum(len(p.vertex_t) for p in parts) / 2
 
 
 def test_too_many_sites_is_refused_plainly():

@@ -16,7 +16,6 @@ checks the result globally.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import time
 
@@ -730,21 +729,16 @@ class _Events:
     def settled(self) -> WalkResult:
         """The live hull events and the live vertex rows triangles are assembled from (found
         by the vertex's smallest site, or at a co-circular tie: assemble_triangles), a third of
-        them, packed into the first round's own rows where they fit (the events are done with:
-        at 10^6 new arrays were 0.1 GB of fresh pages)."""
-        counts = [_owned_rows(lv, p.vertex_sites, p.vertex_tie) for p, (lv, _, _) in zip(self.parts, self.live)]
-        base, total = self.parts[0], sum(counts)
-        into = base if total <= len(base.vertex_t) else WalkResult(
-            np.empty((total, 3), np.int64), np.empty((total, 2)), np.empty(total), np.empty(total, bool),
-            *dataclasses.astuple(WalkResult.empty())[4:])
+        them, in one compiled pass. (Packed into the first round's own rows instead, they kept
+        its 0.3 GB alive through the assembly, for no time measured.)"""
+        total = sum(_owned_rows(lv, p.vertex_sites, p.vertex_tie) for p, (lv, _, _) in zip(self.parts, self.live))
+        out = (np.empty((total, 3), np.int64), np.empty((total, 2)), np.empty(total), np.empty(total, bool))
         q = 0
-        for p, (lv, _, _) in zip(self.parts, self.live):  # (part 0 first: packed down, in order, onto itself)
-            q = _pack_owned(lv, p.vertex_sites, p.vertex_x, p.vertex_t, p.vertex_tie,
-                            into.vertex_sites, into.vertex_x, into.vertex_t, into.vertex_tie, q)
+        for p, (lv, _, _) in zip(self.parts, self.live):
+            q = _pack_owned(lv, p.vertex_sites, p.vertex_x, p.vertex_t, p.vertex_tie, *out, q)
         hull = [(p.hull_sites[lh], p.hull_angle[lh], p.hull_kind[lh], p.failed_discs[lf])
                 for p, (_, lh, lf) in zip(self.parts, self.live)]
-        return WalkResult(into.vertex_sites[:q], into.vertex_x[:q], into.vertex_t[:q], into.vertex_tie[:q],
-                          *(np.concatenate([h[k] for h in hull]) for k in range(4)))
+        return WalkResult(*out, *(np.concatenate([h[k] for h in hull]) for k in range(4)))
 
     def focused(self, focus, v, finders=None) -> WalkResult:
         """The live events; with ``focus`` (discs) only the vertices with one of them (and all hull
@@ -800,8 +794,8 @@ def _owned_rows(live, sites, tie):
 
 @njit(cache=True, nogil=True)
 def _pack_owned(live, sites, x, t, tie, o_sites, o_x, o_t, o_tie, q):
-    """The owned live rows (_owned_rows) copied to rows q, q + 1, ... of the outputs (which may
-    be the inputs themselves: rows only move down); returns the next free row."""
+    """The owned live rows (_owned_rows) copied to rows q, q + 1, ... of the outputs; returns
+    the next free row."""
     for r in range(len(live)):
         if live[r] and (tie[r] or (sites[r, 0] < sites[r, 1] and sites[r, 0] < sites[r, 2])):
             for k in range(3):
