@@ -1015,17 +1015,26 @@ def test_conflict_lists_are_every_rising_disc_of_the_ball(layout, mode):
     todo = np.arange(n)
     indptr, items, capped = B._envelope_conflicts(sites, res, todo, reach, extra)
     assert not capped.any()
-    cap_ptr, cap_items, cap_capped = B._envelope_conflicts(sites, res, todo, reach, extra, 4)
+    cap_ptr, cap_items, cap_capped = B._envelope_conflicts(sites, res, todo, reach, extra, 4, 5)
     ang, after, lo, hi, failed = B._boundaries(sites, res, todo)
     radius = sites.radii + 2 * reach * (1 + 1e-9) + sites.radii.max() + 1e-9 * sites.scale
     args = (sites.centres, sites.radii, sites.normals, sites.offsets, n)
     cells = todo if n <= 400 else np.random.default_rng(0).choice(n, 120, replace=False)
-    rising = 0
+    rising = whole = 0
     for d in cells:
         fixed = set(extra[d][extra[d] >= 0].tolist())
         ball = [j for j in range(n) if j != d and np.hypot(*(sites.centres[j] - sites.centres[d])) <= radius[d]]
         if failed[d] or hi[d] == lo[d]:
             want = fixed | set(ball)
+            whole += 1
+            got_cut = set(cap_items[cap_ptr[d]:cap_ptr[d + 1]].tolist())
+            assert cap_capped[d] == (len(ball) > 5)
+            if cap_capped[d]:  # the 5 nearest by surface gap
+                gap = {j: np.hypot(*(sites.centres[j] - sites.centres[d])) - sites.radii[j] for j in ball}
+                fifth = sorted(gap.values())[4]
+                assert fixed <= got_cut <= fixed | set(ball) and len(got_cut - fixed) >= 5 - len(fixed & set(ball))
+                assert {j for j in ball if gap[j] < fifth} <= got_cut
+                assert all(gap[j] >= fifth for j in set(ball) - got_cut)
         else:
             pieces = B._envelope_pieces(*args, d, ang[lo[d]:hi[d]], after[lo[d]:hi[d]])
             rise = {j: B._rise(pieces, *sinusoid(*args, d, j)) for j in ball}
@@ -1044,6 +1053,7 @@ def test_conflict_lists_are_every_rising_disc_of_the_ball(layout, mode):
                 assert got_cut == want
         assert items[indptr[d]:indptr[d + 1]].tolist() == sorted(want), d
     assert rising > len(cells) // 4  # the 3-candidate walks leave many discs above their envelopes
+    assert whole > 0 or (layout, mode) != ("polydisperse 100:1", "box")  # (there some do not close)
 
 
 def few_walk_rows(sites, cand, box):

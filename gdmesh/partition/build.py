@@ -382,12 +382,16 @@ def _exact_walks(sites, cur, cells, reach, extra, required, sectors, far):
     with the EXACT_CAP that rise most and the sites of its boundary: that cell is smaller
     and still holds the true one, and its own conflicts are fewer. A far hull cell (a wedge
     1e4-1e6 spacings long) cut by thousands of discs along the hull is so cut down in a few
-    steps, instead of walked with all of them."""
+    steps, instead of walked with all of them. A cell whose walk did not close (no envelope
+    yet) is first walked with the discs of its ball nearest to it, EXACT_CAP of them, then 4
+    times as many at each step (polydisperse discs, 100:1: 861 of 10^5 cells did not close
+    with their 10 nearest, and walked with their whole balls took 3.9 s)."""
     n = sites.n_discs
     parts = []
     for step in range(EXACT_STEPS):
-        indptr, items, capped = _envelope_conflicts(sites, cur, cells, reach, extra,
-                                                    EXACT_CAP if step < EXACT_STEPS - 1 else -1)
+        last = step == EXACT_STEPS - 1
+        indptr, items, capped = _envelope_conflicts(sites, cur, cells, reach, extra, -1 if last else EXACT_CAP,
+                                                    -1 if last else EXACT_CAP << 2 * step)
         parts.append(_walk_groups(sites, cells, _padded_groups(indptr, items, np.flatnonzero(~capped)),
                                   required, sectors, far))
         if not capped.any():
@@ -476,7 +480,7 @@ def _walk_rounds(sites, hull, tiers=(10,)):
     raise CertificateError("the boundary walks did not settle (inconsistent vertices remain)")
 
 
-def _envelope_conflicts(sites, cur, todo, reach, extra, cap=-1):
+def _envelope_conflicts(sites, cur, todo, reach, extra, cap=-1, whole_cap=-1):
     """The exact round's candidates of each of ``todo`` (CSR: indptr, items): every disc
     within twice the cell's ``reach`` whose sinusoid rises above its current envelope (its
     walks in ``cur``) somewhere (to a relative 1e-9), the sites of its current boundary, and
@@ -484,7 +488,8 @@ def _envelope_conflicts(sites, cur, todo, reach, extra, cap=-1):
     one, so a site of the true boundary not on the current one is above the current envelope
     where it borders, or ties with it. A cell whose walk did not close keeps every disc of
     the ball. With ``cap`` >= 0, a cell with more rising discs keeps the ``cap`` that rise
-    most (``capped``, the third output).
+    most (``capped``, the third output); with ``whole_cap`` >= 0, a cell whose walk did not
+    close keeps the ``whole_cap`` discs of its ball nearest to it (by surface gap).
 
     The discs are found through the bucket grid, tile by tile (_conflict_lists): a tile none
     of whose discs can rise above the envelope is passed over whole. The ball of a far hull
@@ -499,7 +504,7 @@ def _envelope_conflicts(sites, cur, todo, reach, extra, cap=-1):
     parts = on_cores(lambda span: _conflict_lists(
         sites.centres, sites.radii, sites.normals, sites.offsets, n, sites.grid, r_lo, r_hi,
         todo[span[0]:span[1]], radius[span[0]:span[1]], lo[span[0]:span[1]], hi[span[0]:span[1]], ang, after,
-        failed, extra, cap, capped[span[0]:span[1]]), row_spans(len(todo), least=256, per_core=4))
+        failed, extra, cap, whole_cap, capped[span[0]:span[1]]), row_spans(len(todo), least=256, per_core=4))
     indptr, base = [np.zeros(1, np.int64)], 0
     for ptr, items in parts:
         indptr.append(ptr[1:] + base)
@@ -529,7 +534,7 @@ DIRECT = 64  # a ball of at most this many discs: each judged, no tiles
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _conflict_lists(centres, radii, normals, offsets, n, grid, r_lo, r_hi, cells, radius, lo, hi, ang, after,
-                    failed, extra, cap, capped):
+                    failed, extra, cap, whole_cap, capped):
     """_envelope_conflicts for a span of cells: (indptr, items), each list sorted and unique."""
     items = np.empty(1024, np.int64)
     rise = np.empty(1024)  # (how far each rises: the largest are kept under a cap)
@@ -570,7 +575,7 @@ def _conflict_lists(centres, radii, normals, offsets, n, grid, r_lo, r_hi, cells
                                     dx, dy = centres[j, 0] - x, centres[j, 1] - y
                                     if j == d or np.sqrt(dx * dx + dy * dy) > radius[r]:
                                         continue
-                                    above = 0.0
+                                    above = -(np.sqrt(dx * dx + dy * dy) - radii[j])  # (whole: the nearest first)
                                     if not whole:
                                         am, bmx, bmy = sinusoid(centres, radii, normals, offsets, n, d, j)
                                         above = _rise(pieces, am, bmx, bmy)
@@ -579,10 +584,11 @@ def _conflict_lists(centres, radii, normals, offsets, n, grid, r_lo, r_hi, cells
                                     items = _push(items, q, j)
                                     rise = _push(rise, q, above)
                                     q += 1
-        if 0 <= cap < q - a and not whole:
-            keep = a + np.argsort(-rise[a:q], kind="mergesort")[:cap]
-            items[a:a + cap] = items[keep]
-            q = a + cap
+        limit = whole_cap if whole else cap
+        if 0 <= limit < q - a:
+            keep = a + np.argsort(-rise[a:q], kind="mergesort")[:limit]
+            items[a:a + limit] = items[keep]
+            q = a + limit
             capped[r] = True
         if not whole:
             for e in range(lo[r], hi[r]):
