@@ -953,6 +953,31 @@ def test_exact_rounds_settle_from_three_candidates(monkeypatch, mode):
     assert len(steps) > 4  # cells were cut down in steps
 
 
+@pytest.mark.parametrize("mode", ["hull", "box"])
+@pytest.mark.parametrize("seed", range(3))
+def test_exact_rounds_from_walks_that_did_not_close_match_brute_force(monkeypatch, mode, seed):
+    """Polydisperse discs (100:1) walked first with only their 2 nearest: many walks do not
+    close (no envelope, so no ball to judge), and some cells the hull says are bounded go to
+    infinity (their reach is unknown). The exact rounds must still give the brute-force answer."""
+    import gdmesh.partition.build as B
+
+    rng = np.random.default_rng(40 + seed)
+    c, r = random_discs(rng, 40, 100.0)
+    box = Box(0.0, 0.0, 1.0, 1.0) if mode == "box" else None
+    rounds, lost = B._walk_rounds, []
+    monkeypatch.setattr(B, "_walk_rounds", lambda sites, hull: rounds(sites, hull, tiers=(2,)))
+    real = B._exact_walks
+
+    def counted(sites, near, cur, cells, extra, required, sectors, far):
+        astray = 0 if sectors is None else np.sum(~np.isfinite(sectors.start[cur.hull_sites[:, 0], 0]))
+        lost.append(len(cur.failed_discs) + astray)
+        return real(sites, near, cur, cells, extra, required, sectors, far)
+
+    monkeypatch.setattr(B, "_exact_walks", counted)
+    full_check(c, r, box)
+    assert lost[0] > 0
+
+
 def _incomplete_walks(c, r, box, k):
     """Sites (in spatial order), their extra columns, and walks of every cell with only its
     k nearest discs (many cells too large), with each cell's reach."""
@@ -1015,7 +1040,7 @@ def test_conflict_lists_are_every_rising_disc_of_the_ball(layout, mode):
     todo = np.arange(n)
     indptr, items, capped = B._envelope_conflicts(sites, res, todo, reach, extra)
     assert not capped.any()
-    cap_ptr, cap_items, cap_capped = B._envelope_conflicts(sites, res, todo, reach, extra, 4, 5)
+    cap_ptr, cap_items, cap_capped = B._envelope_conflicts(sites, res, todo, reach, extra, 4)
     ang, after, lo, hi, failed = B._boundaries(sites, res, todo)
     radius = sites.radii + 2 * reach * (1 + 1e-9) + sites.radii.max() + 1e-9 * sites.scale
     args = (sites.centres, sites.radii, sites.normals, sites.offsets, n)
@@ -1027,14 +1052,7 @@ def test_conflict_lists_are_every_rising_disc_of_the_ball(layout, mode):
         if failed[d] or hi[d] == lo[d]:
             want = fixed | set(ball)
             whole += 1
-            got_cut = set(cap_items[cap_ptr[d]:cap_ptr[d + 1]].tolist())
-            assert cap_capped[d] == (len(ball) > 5)
-            if cap_capped[d]:  # the 5 nearest by surface gap
-                gap = {j: np.hypot(*(sites.centres[j] - sites.centres[d])) - sites.radii[j] for j in ball}
-                fifth = sorted(gap.values())[4]
-                assert fixed <= got_cut <= fixed | set(ball) and len(got_cut - fixed) >= 5 - len(fixed & set(ball))
-                assert {j for j in ball if gap[j] < fifth} <= got_cut
-                assert all(gap[j] >= fifth for j in set(ball) - got_cut)
+            assert not cap_capped[d]  # (no envelope: nothing to cut by)
         else:
             pieces = B._envelope_pieces(*args, d, ang[lo[d]:hi[d]], after[lo[d]:hi[d]])
             rise = {j: B._rise(pieces, *sinusoid(*args, d, j)) for j in ball}
@@ -1137,6 +1155,7 @@ def test_confirmation_by_lookups_in_the_finders_rows_against_brute_force(box):
     cand, _ = B._candidates(B._Neighbours(sites), sites, np.arange(n), 10, extra)
     res = walk(sites, np.arange(n), cand, hull_mode=box is None)
     keep = rng.random(len(res.vertex_t)) > 0.01
+    keep &= ~np.isin(res.vertex_sites[:, 0], rng.choice(n, 5, replace=False))  # discs with no rows at all
     none = WalkResult.empty()
 
     def rows(at):
@@ -1158,6 +1177,9 @@ def test_confirmation_by_lookups_in_the_finders_rows_against_brute_force(box):
     assert len(want) > 20
     assert B._unconfirmed(sites, rows(grouped), None) == want
     assert B._unconfirmed(sites, rows(shuffled), None) == want
+    # disc 2 found nothing: (0, 1, 2) is unfound, whatever the last row is
+    codes, _ = B._unfound_codes(np.array([[0, 1, 2], [1, 2, 0], [3, 0, 1]]), 4, 4)
+    assert sorted(codes.tolist()) == [(0 * 4 + 1) * 4 + 2, (0 * 4 + 1) * 4 + 3]
 
 
 @pytest.mark.parametrize("sizes", [(5000, 300, 40), (30, 3000, 10)])
@@ -1355,7 +1377,7 @@ def test_nearest_discs_from_the_grid_against_brute_force(layout):
 
 @pytest.mark.parametrize("layout", ["lattice", "clustered", "strip"])
 def test_grid_balls_are_kd_tree_balls(layout):
-    """grid_balls (the exact round's and the circle rounds' ball queries) against
+    """grid_balls (the validation's ball queries) against
     cKDTree.query_ball_point: the same discs, for small, huge and infinite balls."""
     from gdmesh.geometry.grid import bucket_grid, grid_balls
 

@@ -337,6 +337,20 @@ def test_near_cocircular_square_lattice_3x3(mode, eps):
     assert np.all(cells == 2)
 
 
+@pytest.mark.parametrize("slope", [(1, 1), (1, -1), (1, 2), (3, 4)])
+@pytest.mark.parametrize("n", [16, 30])
+def test_collinear_sloped_chain_in_a_box(n, slope):
+    """Equal discs with collinear centres on a sloped line, in their box: the walks of the
+    discs next to the corners, with only their nearest discs, do not close; walked again
+    with a ball taken from their unfinished walk they missed neighbours (the certificate
+    then failed: V - E + T = -2 at 16 discs, -44 at 30). The brute-force answer, both modes."""
+    c = np.arange(n)[:, None] * np.array(slope, float) / math.hypot(*slope)
+    r = np.full(n, 0.3)
+    lo, hi = c.min(axis=0) - 0.4, c.max(axis=0) + 0.4
+    full_check(c, r, Box(lo[0], lo[1], hi[0], hi[1]))
+    full_check(c, r, None)
+
+
 @pytest.mark.parametrize("delta", [0.0, 1e-12, 1e-10, 1e-9, 3e-9])
 @pytest.mark.parametrize("mode", ["hull", "box"])
 def test_near_cocircular_2x2_channel_map_conforms(mode, delta):

@@ -97,8 +97,8 @@ def window(x, y, reach, grid):
 def grid_balls(centres, points, reach, grid):
     """CSR (indptr, indices) of the grid's points (``centres``) within ``reach[k]`` of
     ``points[k]``, as cKDTree.query_ball_point (distance <= reach); a ball that is not
-    finite holds them all. Counted, then filled: the lists can be long (a far hull
-    vertex's circle holds every disc), and a ball is a window of whole cells."""
+    finite holds them all. Counted, then filled: the lists can be long, and a ball is a
+    window of whole cells."""
     m = len(points)
     indptr = np.zeros(m + 1, np.int64)
     items = np.empty(0, np.int64)

@@ -376,32 +376,47 @@ EXACT_CAP = 64  # envelope conflicts walked with at once; a cell with more is cu
 EXACT_STEPS = 16  # ... at most this many times, then walked with all
 
 
-def _exact_walks(sites, cur, cells, reach, extra, required, sectors, far):
+def _exact_walks(sites, near, cur, cells, extra, required, sectors, far):
     """The exact round: each cell walked with its envelope conflicts (_envelope_conflicts)
     in ``cur``, its current walks. A cell with more than EXACT_CAP of them is first walked
     with the EXACT_CAP that rise most and the sites of its boundary: that cell is smaller
     and still holds the true one, and its own conflicts are fewer. A far hull cell (a wedge
     1e4-1e6 spacings long) cut by thousands of discs along the hull is so cut down in a few
-    steps, instead of walked with all of them. A cell whose walk did not close (no envelope
-    yet) is first walked with the discs of its ball nearest to it, EXACT_CAP of them, then 4
-    times as many at each step (polydisperse discs, 100:1: 861 of 10^5 cells did not close
-    with their 10 nearest, and walked with their whole balls took 3.9 s)."""
-    n = sites.n_discs
+    steps, instead of walked with all of them. A cell whose walk did not close has no
+    envelope yet: it is walked with its EXACT_CAP nearest discs, 4 times as many at each
+    step, until it does (polydisperse discs, 100:1: 861 of 10^5 cells did not close with
+    their 10 nearest; walked with their whole balls they took 3.9 s)."""
     parts = []
     for step in range(EXACT_STEPS):
         last = step == EXACT_STEPS - 1
-        indptr, items, capped = _envelope_conflicts(sites, cur, cells, reach, extra, -1 if last else EXACT_CAP,
-                                                    -1 if last else EXACT_CAP << 2 * step)
-        parts.append(_walk_groups(sites, cells, _padded_groups(indptr, items, np.flatnonzero(~capped)),
+        lost = np.isin(cells, cur.failed_discs)
+        judged, lost = cells[~lost], cells[lost]
+        indptr, items, capped = _envelope_conflicts(sites, cur, judged, _reach(sites, cur, judged, sectors), extra,
+                                                    -1 if last else EXACT_CAP)
+        parts.append(_walk_groups(sites, judged, _padded_groups(indptr, items, np.flatnonzero(~capped)),
                                   required, sectors, far))
-        if not capped.any():
+        if len(lost):
+            cand, _ = _candidates(near, sites, lost, min(EXACT_CAP << 2 * step, sites.n_discs - 1), extra)
+            lost_walks = _walk_groups(sites, lost, [(np.arange(len(lost)), cand)], required, sectors, far)
+            if last:
+                parts.append(lost_walks)  # (still open: failed, walked again next round)
+        if not capped.any() and (last or not len(lost)):
             break
-        cur = _walk_groups(sites, cells, _padded_groups(indptr, items, np.flatnonzero(capped)), required, sectors, far)
-        cells = cells[capped]
-        reach_all = np.zeros(n)
-        np.maximum.at(reach_all, cur.vertex_sites[:, 0], cur.vertex_t)
-        reach = reach_all[cells]
+        cur = WalkResult.concat([_walk_groups(sites, judged, _padded_groups(indptr, items, np.flatnonzero(capped)),
+                                              required, sectors, far)] + ([lost_walks] if len(lost) else []))
+        cells = np.concatenate([judged[capped], lost])
     return WalkResult.concat(parts)
+
+
+def _reach(sites, cur, cells, sectors):
+    """Each cell's reach in its walks ``cur``: its largest vertex circle; infinite where the
+    hull says the cell is bounded but the walk went to infinity (its far side is unknown)."""
+    reach = np.zeros(sites.n_discs)
+    np.maximum.at(reach, cur.vertex_sites[:, 0], cur.vertex_t)
+    if sectors is not None and len(cur.hull_sites):
+        astray = cur.hull_sites[:, 0]
+        reach[astray[~np.isfinite(sectors.start[astray, 0])]] = np.inf
+    return reach[cells]
 
 
 @njit(cache=True, nogil=True)
@@ -410,7 +425,7 @@ def _csr_rows(indptr, items, rows, width):
     out = np.full((len(rows), width), -1, np.int64)
     for q in range(len(rows)):
         a, b = indptr[rows[q]], indptr[rows[q] + 1]
-        out[q, :b - a] = items[a:b]
+        out[q, :b - a] = items[a:b][::-1]  # (decreasing, as _valid_first wants them: its sort is then linear)
     return out
 
 
@@ -434,15 +449,14 @@ def _walk_rounds(sites, hull, tiers=(10,)):
     todo = np.arange(n)
     events = _Events()
     required: dict = {}
-    reach_all = np.zeros(n)
     rounds = list(tiers) + [None] * EXACT_ROUNDS
     for round_, tier in enumerate(rounds):
         started = time.perf_counter()
         if tier is None:
             mine = np.zeros(n, bool)
             mine[todo] = True
-            new = _exact_walks(sites, events.focused(None, sites.n_sites, finders=mine), todo, reach_all[todo], extra,
-                               required, sectors, far)
+            new = _exact_walks(sites, near, events.focused(None, sites.n_sites, finders=mine), todo, extra, required,
+                               sectors, far)
             bound = np.full(len(todo), np.inf)
         else:
             cand, bound = _candidates(near, sites, todo, tier, extra)
@@ -458,7 +472,6 @@ def _walk_rounds(sites, hull, tiers=(10,)):
             far[astray[~np.isfinite(sectors.start[astray, 0])]] = True
         reach = np.zeros(n)
         np.maximum.at(reach, new.vertex_sites[:, 0], new.vertex_t)
-        reach_all[todo] = reach[todo]
         # complete: no site left out can come within twice the largest vertex circle
         unsure = bound < 2 * reach[todo] * (1 + 1e-9) + 1e-12 * sites.scale
         if hull is not None:  # unbounded cells rest on the hull neighbours and the certificate
@@ -480,7 +493,7 @@ def _walk_rounds(sites, hull, tiers=(10,)):
     raise CertificateError("the boundary walks did not settle (inconsistent vertices remain)")
 
 
-def _envelope_conflicts(sites, cur, todo, reach, extra, cap=-1, whole_cap=-1):
+def _envelope_conflicts(sites, cur, todo, reach, extra, cap=-1):
     """The exact round's candidates of each of ``todo`` (CSR: indptr, items): every disc
     within twice the cell's ``reach`` whose sinusoid rises above its current envelope (its
     walks in ``cur``) somewhere (to a relative 1e-9), the sites of its current boundary, and
@@ -488,8 +501,7 @@ def _envelope_conflicts(sites, cur, todo, reach, extra, cap=-1, whole_cap=-1):
     one, so a site of the true boundary not on the current one is above the current envelope
     where it borders, or ties with it. A cell whose walk did not close keeps every disc of
     the ball. With ``cap`` >= 0, a cell with more rising discs keeps the ``cap`` that rise
-    most (``capped``, the third output); with ``whole_cap`` >= 0, a cell whose walk did not
-    close keeps the ``whole_cap`` discs of its ball nearest to it (by surface gap).
+    most (``capped``, the third output).
 
     The discs are found through the bucket grid, tile by tile (_conflict_lists): a tile none
     of whose discs can rise above the envelope is passed over whole. The ball of a far hull
@@ -504,7 +516,7 @@ def _envelope_conflicts(sites, cur, todo, reach, extra, cap=-1, whole_cap=-1):
     parts = on_cores(lambda span: _conflict_lists(
         sites.centres, sites.radii, sites.normals, sites.offsets, n, sites.grid, r_lo, r_hi,
         todo[span[0]:span[1]], radius[span[0]:span[1]], lo[span[0]:span[1]], hi[span[0]:span[1]], ang, after,
-        failed, extra, cap, whole_cap, capped[span[0]:span[1]]), row_spans(len(todo), least=256, per_core=4))
+        failed, extra, cap, capped[span[0]:span[1]]), row_spans(len(todo), least=256, per_core=4))
     indptr, base = [np.zeros(1, np.int64)], 0
     for ptr, items in parts:
         indptr.append(ptr[1:] + base)
@@ -534,7 +546,7 @@ DIRECT = 64  # a ball of at most this many discs: each judged, no tiles
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _conflict_lists(centres, radii, normals, offsets, n, grid, r_lo, r_hi, cells, radius, lo, hi, ang, after,
-                    failed, extra, cap, whole_cap, capped):
+                    failed, extra, cap, capped):
     """_envelope_conflicts for a span of cells: (indptr, items), each list sorted and unique."""
     items = np.empty(1024, np.int64)
     rise = np.empty(1024)  # (how far each rises: the largest are kept under a cap)
@@ -575,7 +587,7 @@ def _conflict_lists(centres, radii, normals, offsets, n, grid, r_lo, r_hi, cells
                                     dx, dy = centres[j, 0] - x, centres[j, 1] - y
                                     if j == d or np.sqrt(dx * dx + dy * dy) > radius[r]:
                                         continue
-                                    above = -(np.sqrt(dx * dx + dy * dy) - radii[j])  # (whole: the nearest first)
+                                    above = 0.0
                                     if not whole:
                                         am, bmx, bmy = sinusoid(centres, radii, normals, offsets, n, d, j)
                                         above = _rise(pieces, am, bmx, bmy)
@@ -584,11 +596,10 @@ def _conflict_lists(centres, radii, normals, offsets, n, grid, r_lo, r_hi, cells
                                     items = _push(items, q, j)
                                     rise = _push(rise, q, above)
                                     q += 1
-        limit = whole_cap if whole else cap
-        if 0 <= limit < q - a:
-            keep = a + np.argsort(-rise[a:q], kind="mergesort")[:limit]
-            items[a:a + limit] = items[keep]
-            q = a + limit
+        if 0 <= cap < q - a and not whole:
+            keep = a + np.argsort(-rise[a:q], kind="mergesort")[:cap]
+            items[a:a + cap] = items[keep]
+            q = a + cap
             capped[r] = True
         if not whole:
             for e in range(lo[r], hi[r]):
@@ -930,7 +941,7 @@ def _lookup_unfound(vs, n, v, first, last, start, stop):
             if x >= n:
                 continue  # (a box side finds nothing)
             found = False
-            for s in range(first[x], last[x] + 1 if first[x] >= 0 else 0):
+            for s in range(max(first[x], 0), last[x] + 1):  # (none: first = last = -1)
                 if vs[s, 1] == y and vs[s, 2] == z:
                     found = True
                     break

@@ -406,12 +406,13 @@ def _walk_rows(centres, radii, normals, offsets, n_discs, discs, cand, hull_mode
             if hull_mode:
                 # (j's 1/rho, aj + bjx at s', changes by at most |b_j| a radian: a takeover nearer
                 # than that is before j's positive arc ends, with no atan2 and acos a step)
-                if not has_sec and not d_best + ANGLE_TOL + 1e-12 < (aj + bjx) / nbj * (1 - 1e-9):
-                    phi, w = _positive_arc(aj, Bx[sl], By[sl])
-                    d_end = _ahead(phi + w, s)
-                    if d_best > d_end:
-                        to_inf = True
-                        go_fr = True
+                if not has_sec:
+                    if not d_best + ANGLE_TOL + 1e-12 < (aj + bjx) / nbj * (1 - 1e-9):
+                        phi, w = _positive_arc(aj, Bx[sl], By[sl])
+                        d_end = _ahead(phi + w, s)
+                        if d_best > d_end:
+                            to_inf = True
+                            go_fr = True
                 else:
                     for q_ in range(n_sec):
                         if np.isfinite(sec_s[r, q_]):
