@@ -1003,6 +1003,8 @@ def _conflict_layout(layout, mode):
     box = Box(0.0, 0.0, 1.0, 1.0)
     if layout == "lattice":
         c, r = jittered_lattice(rng, 40)
+    elif layout == "large lattice":  # a grid of 150 x 150 cells: the 64 x 64 tiles prune too
+        c, r = jittered_lattice(rng, 150)
     elif layout == "polydisperse 100:1":
         c, r = random_discs(rng, 150, 100.0)
     elif layout == "offset 1e5":
@@ -1021,7 +1023,7 @@ def _conflict_layout(layout, mode):
     return c, r, (box if mode == "box" else None)
 
 
-CONFLICT_LAYOUTS = ["lattice", "polydisperse 100:1", "offset 1e5", "scaled 1e-3", "small in the gaps", "collinear"]
+CONFLICT_LAYOUTS = ["lattice", "large lattice", "polydisperse 100:1", "offset 1e5", "scaled 1e-3", "small in the gaps", "collinear"]
 
 
 @pytest.mark.parametrize("mode", ["hull", "box"])
@@ -1044,11 +1046,15 @@ def test_conflict_lists_are_every_rising_disc_of_the_ball(layout, mode):
     ang, after, lo, hi, failed = B._boundaries(sites, res, todo)
     radius = sites.radii + 2 * reach * (1 + 1e-9) + sites.radii.max() + 1e-9 * sites.scale
     args = (sites.centres, sites.radii, sites.normals, sites.offsets, n)
-    cells = todo if n <= 400 else np.random.default_rng(0).choice(n, 120, replace=False)
+    # (on large inputs some cells at random and those reaching farthest: far hull cells' balls are every disc)
+    cells = todo if n <= 400 else np.union1d(np.random.default_rng(0).choice(n, 60, replace=False),
+                                             np.argsort(reach)[-30:])
     rising = whole = 0
     for d in cells:
         fixed = set(extra[d][extra[d] >= 0].tolist())
-        ball = [j for j in range(n) if j != d and np.hypot(*(sites.centres[j] - sites.centres[d])) <= radius[d]]
+        near = np.hypot(*(sites.centres - sites.centres[d]).T) <= radius[d]
+        near[d] = False
+        ball = np.flatnonzero(near).tolist()
         if failed[d] or hi[d] == lo[d]:
             want = fixed | set(ball)
             whole += 1
