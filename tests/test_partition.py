@@ -958,7 +958,8 @@ def test_exact_rounds_settle_from_three_candidates(monkeypatch, mode):
 def test_exact_rounds_from_walks_that_did_not_close_match_brute_force(monkeypatch, mode, seed):
     """Polydisperse discs (100:1) walked first with only their 2 nearest: many walks do not
     close (no envelope, so no ball to judge), and some cells the hull says are bounded go to
-    infinity (their reach is unknown). The exact rounds must still give the brute-force answer."""
+    infinity (their reach counts their finite vertices only). The exact rounds must still
+    give the brute-force answer."""
     import gdmesh.partition.build as B
 
     rng = np.random.default_rng(40 + seed)

@@ -383,40 +383,34 @@ def _exact_walks(sites, near, cur, cells, extra, required, sectors, far):
     and still holds the true one, and its own conflicts are fewer. A far hull cell (a wedge
     1e4-1e6 spacings long) cut by thousands of discs along the hull is so cut down in a few
     steps, instead of walked with all of them. A cell whose walk did not close has no
-    envelope yet: it is walked with its EXACT_CAP nearest discs, 4 times as many at each
-    step, until it does (polydisperse discs, 100:1: 861 of 10^5 cells did not close with
-    their 10 nearest; walked with their whole balls they took 3.9 s)."""
+    envelope to judge by (a ball from its unfinished walk missed neighbours): it is walked
+    with its EXACT_CAP nearest discs, 4 times as many at each step, until it closes
+    (polydisperse discs, 100:1: 861 of 10^5 cells did not close with their 10 nearest).
+
+    The reach of a cell the hull says is bounded whose walk went to infinity counts its
+    finite vertices only: its ball can miss a neighbour, which the confirmation finds in a
+    later round (an infinite reach made the round 4.7 s instead of 0.7 s at 10^6)."""
     parts = []
     for step in range(EXACT_STEPS):
         last = step == EXACT_STEPS - 1
         lost = np.isin(cells, cur.failed_discs)
         judged, lost = cells[~lost], cells[lost]
-        indptr, items, capped = _envelope_conflicts(sites, cur, judged, _reach(sites, cur, judged, sectors), extra,
-                                                    -1 if last else EXACT_CAP)
+        reach = np.zeros(sites.n_discs)
+        np.maximum.at(reach, cur.vertex_sites[:, 0], cur.vertex_t)
+        indptr, items, capped = _envelope_conflicts(sites, cur, judged, reach[judged], extra, -1 if last else EXACT_CAP)
         parts.append(_walk_groups(sites, judged, _padded_groups(indptr, items, np.flatnonzero(~capped)),
                                   required, sectors, far))
         if len(lost):
             cand, _ = _candidates(near, sites, lost, min(EXACT_CAP << 2 * step, sites.n_discs - 1), extra)
             lost_walks = _walk_groups(sites, lost, [(np.arange(len(lost)), cand)], required, sectors, far)
             if last:
-                parts.append(lost_walks)  # (still open: failed, walked again next round)
+                parts.append(lost_walks)  # (still open: walked again next round)
         if not capped.any() and (last or not len(lost)):
             break
         cur = WalkResult.concat([_walk_groups(sites, judged, _padded_groups(indptr, items, np.flatnonzero(capped)),
                                               required, sectors, far)] + ([lost_walks] if len(lost) else []))
         cells = np.concatenate([judged[capped], lost])
     return WalkResult.concat(parts)
-
-
-def _reach(sites, cur, cells, sectors):
-    """Each cell's reach in its walks ``cur``: its largest vertex circle; infinite where the
-    hull says the cell is bounded but the walk went to infinity (its far side is unknown)."""
-    reach = np.zeros(sites.n_discs)
-    np.maximum.at(reach, cur.vertex_sites[:, 0], cur.vertex_t)
-    if sectors is not None and len(cur.hull_sites):
-        astray = cur.hull_sites[:, 0]
-        reach[astray[~np.isfinite(sectors.start[astray, 0])]] = np.inf
-    return reach[cells]
 
 
 @njit(cache=True, nogil=True)
