@@ -1024,7 +1024,8 @@ def _conflict_layout(layout, mode):
     return c, r, (box if mode == "box" else None)
 
 
-CONFLICT_LAYOUTS = ["lattice", "large lattice", "polydisperse 100:1", "offset 1e5", "scaled 1e-3", "small in the gaps", "collinear"]
+CONFLICT_LAYOUTS = ["lattice", "large lattice", "polydisperse 100:1", "offset 1e5", "scaled 1e-3", "small in the gaps",
+                    "collinear"]
 
 
 @pytest.mark.parametrize("mode", ["hull", "box"])

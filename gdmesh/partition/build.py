@@ -561,14 +561,12 @@ def _conflict_lists(centres, radii, normals, offsets, n, grid, r_lo, r_hi, cells
         tiles = not whole and not 0 <= count <= DIRECT  # (a few discs: judged one by one, faster)
         for ty in range(iy0 // TILES[0], iy1 // TILES[0] + 1):
             for tx in range(ix0 // TILES[0], ix1 // TILES[0] + 1):
-                ax0, ax1 = max(tx * TILES[0], ix0), min(tx * TILES[0] + TILES[0] - 1, ix1)
-                ay0, ay1 = max(ty * TILES[0], iy0), min(ty * TILES[0] + TILES[0] - 1, iy1)
+                (ax0, ax1), (ay0, ay1) = _tile_span(tx, TILES[0], ix0, ix1), _tile_span(ty, TILES[0], iy0, iy1)
                 if tiles and not _tile_rises(pieces, grid, ax0, ax1, ay0, ay1, x, y, pad, dr_lo, dr_hi):
                     continue
                 for sy in range(ay0 // TILES[1], ay1 // TILES[1] + 1):
                     for sx in range(ax0 // TILES[1], ax1 // TILES[1] + 1):
-                        bx0, bx1 = max(sx * TILES[1], ax0), min(sx * TILES[1] + TILES[1] - 1, ax1)
-                        by0, by1 = max(sy * TILES[1], ay0), min(sy * TILES[1] + TILES[1] - 1, ay1)
+                        (bx0, bx1), (by0, by1) = _tile_span(sx, TILES[1], ax0, ax1), _tile_span(sy, TILES[1], ay0, ay1)
                         if tiles and not _tile_rises(pieces, grid, bx0, bx1, by0, by1, x, y, pad, dr_lo, dr_hi):
                             continue
                         for iy in range(by0, by1 + 1):
@@ -614,6 +612,12 @@ def _conflict_lists(centres, radii, normals, offsets, n, grid, r_lo, r_hi, cells
         q = w
         indptr[r + 1] = q
     return indptr, items[:q].copy()
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _tile_span(t, size, lo, hi):
+    """The cells of tile t (of ``size`` cells) within [lo, hi], inclusive."""
+    return max(t * size, lo), min(t * size + size - 1, hi)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -765,7 +769,8 @@ class _Events:
         if focus is not None:
             mark = np.zeros(v, bool)
             mark[focus] = True
-            ties = np.concatenate([p.vertex_sites[at[lv[at]]] for p, at, (lv, _, _) in zip(self.parts, self.ties, self.live)])
+            ties = np.concatenate([p.vertex_sites[at[lv[at]]]
+                                   for p, at, (lv, _, _) in zip(self.parts, self.ties, self.live)])
             while True:
                 grow = ties[mark[ties].any(axis=1)].reshape(-1)
                 grow = grow[~mark[grow]]
