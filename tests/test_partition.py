@@ -1041,51 +1041,41 @@ def test_conflict_lists_are_every_rising_disc_of_the_ball(layout, mode):
     c, r, box = _conflict_layout(layout, mode)
     sites, extra, res, reach = _incomplete_walks(c, r, box, 3)
     n = sites.n_discs
-    todo = np.arange(n)
-    indptr, items, capped = B._envelope_conflicts(sites, res, todo, reach, extra)
+    todo = np.setdiff1d(np.arange(n), res.failed_discs)  # (the closed walks: the others have no envelope)
+    assert len(todo) > n // 3
+    indptr, items, capped = B._envelope_conflicts(sites, res, todo, reach[todo], extra)
     assert not capped.any()
-    cap_ptr, cap_items, cap_capped = B._envelope_conflicts(sites, res, todo, reach, extra, 4)
-    ang, after, lo, hi, failed = B._boundaries(sites, res, todo)
-    radius = sites.radii + 2 * reach * (1 + 1e-9) + sites.radii.max() + 1e-9 * sites.scale
+    cap_ptr, cap_items, cap_capped = B._envelope_conflicts(sites, res, todo, reach[todo], extra, 4)
+    ang, after, lo, hi = B._boundaries(sites, res, todo)
+    radius = sites.radii[todo] + 2 * reach[todo] * (1 + 1e-9) + sites.radii.max() + 1e-9 * sites.scale
     args = (sites.centres, sites.radii, sites.normals, sites.offsets, n)
     # (on large inputs some cells at random and those reaching farthest: far hull cells' balls are every disc)
-    cells = todo if n <= 400 else np.union1d(np.random.default_rng(0).choice(n, 60, replace=False),
-                                             np.argsort(reach)[-30:])
-    rising = whole = 0
-    for d in cells:
+    rows = np.arange(len(todo)) if n <= 400 else np.union1d(
+        np.random.default_rng(0).choice(len(todo), 60, replace=False), np.argsort(reach[todo])[-30:])
+    rising = 0
+    for q in rows:
+        d = todo[q]
         fixed = set(extra[d][extra[d] >= 0].tolist())
-        near = np.hypot(*(sites.centres - sites.centres[d]).T) <= radius[d]
+        near = np.hypot(*(sites.centres - sites.centres[d]).T) <= radius[q]
         near[d] = False
         ball = np.flatnonzero(near).tolist()
-        if failed[d] or hi[d] == lo[d]:
-            want = fixed | set(ball)
-            whole += 1
-            assert not cap_capped[d]  # (no envelope: nothing to cut by)
+        pieces = B._envelope_pieces(*args, d, ang[lo[q]:hi[q]], after[lo[q]:hi[q]])
+        rise = {j: B._rise(pieces, *sinusoid(*args, d, j)) for j in ball}
+        up = {j for j, v in rise.items() if v >= 0}
+        fixed |= set(after[lo[q]:hi[q]][after[lo[q]:hi[q]] >= 0].tolist())
+        want = fixed | up
+        rising += len(up - fixed)
+        got_cut = set(cap_items[cap_ptr[q]:cap_ptr[q + 1]].tolist())
+        assert cap_capped[q] == (len(up) > 4)
+        if cap_capped[q]:
+            fourth = sorted(rise[j] for j in up)[-4]  # the cut keeps the 4 that rise most
+            assert fixed <= got_cut <= fixed | up
+            assert {j for j in up if rise[j] > fourth} <= got_cut
+            assert all(rise[j] <= fourth for j in up - got_cut)
         else:
-            pieces = B._envelope_pieces(*args, d, ang[lo[d]:hi[d]], after[lo[d]:hi[d]])
-            rise = {j: B._rise(pieces, *sinusoid(*args, d, j)) for j in ball}
-            up = {j for j, v in rise.items() if v >= 0}
-            fixed |= set(after[lo[d]:hi[d]][after[lo[d]:hi[d]] >= 0].tolist())
-            want = fixed | up
-            rising += len(up - fixed)
-            got_cut = set(cap_items[cap_ptr[d]:cap_ptr[d + 1]].tolist())
-            assert cap_capped[d] == (len(up) > 4)
-            if cap_capped[d]:
-                fourth = sorted(rise[j] for j in up)[-4]  # the cut keeps the 4 that rise most
-                assert fixed <= got_cut <= fixed | up
-                assert {j for j in up if rise[j] > fourth} <= got_cut
-                assert all(rise[j] <= fourth for j in up - got_cut)
-            else:
-                assert got_cut == want
-        assert items[indptr[d]:indptr[d + 1]].tolist() == sorted(want), d
-    assert rising > len(cells) // 4  # the 3-candidate walks leave many discs above their envelopes
-    assert whole > 0 or (layout, mode) != ("polydisperse 100:1", "box")  # (there some do not close)
-
-
-def few_walk_rows(sites, cand, box):
-    from gdmesh.partition.walk import walk
-
-    return walk(sites, np.arange(sites.n_discs), cand, hull_mode=box is None).vertex_sites.tolist()
+            assert got_cut == want
+        assert items[indptr[q]:indptr[q + 1]].tolist() == sorted(want), d
+    assert rising > len(rows) // 4  # the 3-candidate walks leave many discs above their envelopes
 
 
 @pytest.mark.parametrize("mode", ["hull", "box"])
@@ -1106,20 +1096,22 @@ def test_envelope_conflicts_keep_every_true_neighbour(mode):
     _, idx = cKDTree(c).query(c, 4)
     few = idx[:, 1:] if box is None else np.concatenate([idx[:, 1:], np.tile(n + np.arange(4), (n, 1))], 1)
     cur = walk(sites, np.arange(n), few, hull_mode=box is None)
-    every = np.array([[m for m in range(sites.n_sites) if m != d] for d in range(n)])
+    todo = np.setdiff1d(np.arange(n), cur.failed_discs)  # (the closed walks: the others have no envelope)
+    every = np.array([[m for m in range(sites.n_sites) if m != d] for d in todo])
     sides = np.tile(n + np.arange(len(sites.offsets)), (n, 1))  # (as _walk_rounds gives them)
-    indptr, items, _ = B._envelope_conflicts(sites, cur, np.arange(n), np.full(n, np.inf), sides)
-    cut = B._pad([items[indptr[d]:indptr[d + 1]] for d in range(n)])
-    assert not (cut == np.arange(n)[:, None]).any()
+    indptr, items, _ = B._envelope_conflicts(sites, cur, todo, np.full(len(todo), np.inf), sides)
+    cut = B._pad([items[indptr[q]:indptr[q + 1]] for q in range(len(todo))])
+    assert not (cut == todo[:, None]).any() and len(todo) > n // 2
     assert np.mean((cut >= 0).sum(axis=1)) < every.shape[1] / 3  # it does cut
-    full = walk(sites, np.arange(n), every, hull_mode=box is None)
-    again = walk(sites, np.arange(n), cut, hull_mode=box is None)
+    full = walk(sites, todo, every, hull_mode=box is None)
+    again = walk(sites, todo, cut, hull_mode=box is None)
     assert sorted(map(tuple, again.vertex_sites.tolist())) == sorted(map(tuple, full.vertex_sites.tolist()))
     assert sorted(map(tuple, again.hull_sites.tolist())) == sorted(map(tuple, full.hull_sites.tolist()))
-    assert sorted(map(tuple, few_walk_rows(sites, few, box))) != sorted(map(tuple, full.vertex_sites.tolist()))
-    for d in range(n):
+    mine = np.isin(cur.vertex_sites[:, 0], todo)
+    assert sorted(map(tuple, cur.vertex_sites[mine].tolist())) != sorted(map(tuple, full.vertex_sites.tolist()))
+    for q, d in enumerate(todo):
         neighbours = set(full.vertex_sites[full.vertex_sites[:, 0] == d, 1:].reshape(-1).tolist())
-        assert neighbours <= set(cut[d][cut[d] >= 0].tolist())
+        assert neighbours <= set(cut[q][cut[q] >= 0].tolist())
 
 
 def test_confirmation_keys_do_not_overflow_near_the_site_limit():

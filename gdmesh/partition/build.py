@@ -493,15 +493,16 @@ def _envelope_conflicts(sites, cur, todo, reach, extra, cap=-1):
     walks in ``cur``) somewhere (to a relative 1e-9), the sites of its current boundary, and
     its extra columns (hull neighbours, box sides). Exact: the current cell holds the true
     one, so a site of the true boundary not on the current one is above the current envelope
-    where it borders, or ties with it. A cell whose walk did not close keeps every disc of
-    the ball. With ``cap`` >= 0, a cell with more rising discs keeps the ``cap`` that rise
-    most (``capped``, the third output).
+    where it borders, or ties with it. The cells' walks must have closed (else there is no
+    envelope: _exact_walks gives those their nearest discs). With ``cap`` >= 0, a cell with
+    more rising discs keeps the ``cap`` that rise most (``capped``, the third output).
 
     The discs are found through the bucket grid, tile by tile (_conflict_lists): a tile none
     of whose discs can rise above the envelope is passed over whole. The ball of a far hull
     vertex's cell is every disc, but its envelope rises above the data in a thin strip only."""
     n = sites.n_discs
-    ang, after, lo, hi, failed = _boundaries(sites, cur, todo)
+    assert not np.isin(todo, cur.failed_discs).any()
+    ang, after, lo, hi = _boundaries(sites, cur, todo)
     radius = sites.radii[todo] + 2 * reach * (1 + 1e-9) + sites.radii.max() + 1e-9 * sites.scale
     todo = np.asarray(todo, np.int64)
     extra = np.ascontiguousarray(extra, np.int64)
@@ -510,7 +511,7 @@ def _envelope_conflicts(sites, cur, todo, reach, extra, cap=-1):
     parts = on_cores(lambda span: _conflict_lists(
         sites.centres, sites.radii, sites.normals, sites.offsets, n, sites.grid, r_lo, r_hi,
         todo[span[0]:span[1]], radius[span[0]:span[1]], lo[span[0]:span[1]], hi[span[0]:span[1]], ang, after,
-        failed, extra, cap, capped[span[0]:span[1]]), row_spans(len(todo), least=256, per_core=4))
+        extra, cap, capped[span[0]:span[1]]), row_spans(len(todo), least=256, per_core=4))
     indptr, base = [np.zeros(1, np.int64)], 0
     for ptr, items in parts:
         indptr.append(ptr[1:] + base)
@@ -520,10 +521,7 @@ def _envelope_conflicts(sites, cur, todo, reach, extra, cap=-1):
 
 def _boundaries(sites, cur, todo):
     """Each cell's current boundary, from its walks in ``cur``: (angle, the site after it or -1
-    where the cell is unbounded), sorted by disc and angle; cell todo[r]'s are [lo[r], hi[r]).
-    Also whether each disc's walk failed (a bool per disc)."""
-    failed = np.zeros(sites.n_discs, bool)
-    failed[cur.failed_discs] = True
+    where the cell is unbounded), sorted by disc and angle; cell todo[r]'s are [lo[r], hi[r])."""
     d_v = cur.vertex_sites[:, 0]
     u = cur.vertex_x - sites.centres[d_v]
     disc = np.concatenate([d_v, cur.hull_sites[:, 0]])
@@ -531,7 +529,7 @@ def _boundaries(sites, cur, todo):
     after = np.concatenate([cur.vertex_sites[:, 2], np.where(cur.hull_kind > 0, -1, cur.hull_sites[:, 1])])
     o = np.lexsort((ang, disc))
     disc, ang, after = disc[o], ang[o], after[o]
-    return ang, after, np.searchsorted(disc, todo), np.searchsorted(disc, todo, side="right"), failed
+    return ang, after, np.searchsorted(disc, todo), np.searchsorted(disc, todo, side="right")
 
 
 TILES = (64, 8)  # buckets a side of the tiles judged whole before their smaller tiles and buckets
@@ -540,7 +538,7 @@ DIRECT = 64  # a ball of at most this many discs: each judged, no tiles
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _conflict_lists(centres, radii, normals, offsets, n, grid, r_lo, r_hi, cells, radius, lo, hi, ang, after,
-                    failed, extra, cap, capped):
+                    extra, cap, capped):
     """_envelope_conflicts for a span of cells: (indptr, items), each list sorted and unique."""
     items = np.empty(1024, np.int64)
     rise = np.empty(1024)  # (how far each rises: the largest are kept under a cap)
@@ -552,13 +550,12 @@ def _conflict_lists(centres, radii, normals, offsets, n, grid, r_lo, r_hi, cells
         d = cells[r]
         a = indptr[r]
         x, y = centres[d, 0], centres[d, 1]
-        whole = failed[d] or hi[r] == lo[r]
         pieces = _envelope_pieces(centres, radii, normals, offsets, n, d, ang[lo[r]:hi[r]], after[lo[r]:hi[r]])
         dr_lo, dr_hi = r_lo - radii[d], r_hi - radii[d]
         ix0, ix1, iy0, iy1, count = window(x, y, radius[r], grid)
         if count < 0 or not np.isfinite(radius[r]):
             ix0, ix1, iy0, iy1 = 0, grid.nx - 1, 0, grid.ny - 1
-        tiles = not whole and not 0 <= count <= DIRECT  # (a few discs: judged one by one, faster)
+        tiles = not 0 <= count <= DIRECT  # (a few discs: judged one by one, faster)
         for ty in range(iy0 // TILES[0], iy1 // TILES[0] + 1):
             for tx in range(ix0 // TILES[0], ix1 // TILES[0] + 1):
                 (ax0, ax1), (ay0, ay1) = _tile_span(tx, TILES[0], ix0, ix1), _tile_span(ty, TILES[0], iy0, iy1)
@@ -579,25 +576,22 @@ def _conflict_lists(centres, radii, normals, offsets, n, grid, r_lo, r_hi, cells
                                     dx, dy = centres[j, 0] - x, centres[j, 1] - y
                                     if j == d or np.sqrt(dx * dx + dy * dy) > radius[r]:
                                         continue
-                                    above = 0.0
-                                    if not whole:
-                                        am, bmx, bmy = sinusoid(centres, radii, normals, offsets, n, d, j)
-                                        above = _rise(pieces, am, bmx, bmy)
-                                        if above < 0:
-                                            continue
+                                    am, bmx, bmy = sinusoid(centres, radii, normals, offsets, n, d, j)
+                                    above = _rise(pieces, am, bmx, bmy)
+                                    if above < 0:
+                                        continue
                                     items = _push(items, q, j)
                                     rise = _push(rise, q, above)
                                     q += 1
-        if 0 <= cap < q - a and not whole:
+        if 0 <= cap < q - a:
             keep = a + np.argsort(-rise[a:q], kind="mergesort")[:cap]
             items[a:a + cap] = items[keep]
             q = a + cap
             capped[r] = True
-        if not whole:
-            for e in range(lo[r], hi[r]):
-                if after[e] >= 0:
-                    items = _push(items, q, after[e])
-                    q += 1
+        for e in range(lo[r], hi[r]):
+            if after[e] >= 0:
+                items = _push(items, q, after[e])
+                q += 1
         for k in range(extra.shape[1]):
             if extra[d, k] >= 0:
                 items = _push(items, q, extra[d, k])
