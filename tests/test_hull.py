@@ -153,7 +153,7 @@ def test_touching_discs_and_translation():
 
 
 @pytest.mark.parametrize("layout", ["uniform", "polydisperse", "lattice", "collinear", "circle", "offset 1e5",
-                                    "few"])
+                                    "few", "at the slack"])
 def test_hull_candidates_are_those_of_the_depth_over_every_disc(layout):
     """hull_candidates computes depths only near the polygon of the extreme centres; the result
     must be that of every disc's depth in the centres' hull (within r_i - r_min of its boundary)."""
@@ -174,6 +174,15 @@ def test_hull_candidates_are_those_of_the_depth_over_every_disc(layout):
         c, r = np.stack([np.cos(a), np.sin(a)], 1), rng.uniform(0.001, 0.005, 400)
     elif layout == "offset 1e5":
         c, r = rng.uniform(0, 1, (3000, 2)) + 1e5, rng.uniform(1e-4, 3e-3, 3000)
+    elif layout == "at the slack":  # a square's corners (its 8 extreme centres), then centres whose
+        # depth is their slack (r - r_min) +- 1e-7: kept or not by the filter's own margin
+        t = rng.uniform(0.1, 0.9, 200)
+        depth = rng.uniform(0.01, 0.05, 200) + rng.choice([-1e-7, 1e-7], 200)
+        side = rng.integers(0, 4, 200)
+        inner = np.stack([np.choose(side, [t, 1 - depth, 1 - t, depth]),
+                          np.choose(side, [depth, t, 1 - depth, 1 - t])], 1)
+        c = np.concatenate([[[0, 0], [1, 0], [1, 1], [0, 1]], inner, rng.uniform(0.3, 0.7, (100, 2))])
+        r = np.concatenate([np.full(4, 1e-3), 1e-3 + depth + rng.choice([-1e-7, 1e-7], 200), np.full(100, 1e-3)])
     else:
         c, r = rng.uniform(0, 1, (5, 2)), rng.uniform(0.01, 0.02, 5)
     try:
@@ -186,3 +195,5 @@ def test_hull_candidates_are_those_of_the_depth_over_every_disc(layout):
     got = hull_candidates(c, r)
     assert np.array_equal(got, want)
     assert len(want) < len(r) or layout in ("collinear", "circle", "few")
+    if layout == "at the slack":
+        assert 50 < np.isin(np.arange(4, 204), want).sum() < 150  # both sides of the threshold

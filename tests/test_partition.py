@@ -971,12 +971,12 @@ def test_exact_rounds_from_walks_that_did_not_close_match_brute_force(monkeypatc
 
     def counted(sites, near, cur, cells, extra, required, sectors, far):
         astray = 0 if sectors is None else np.sum(~np.isfinite(sectors.start[cur.hull_sites[:, 0], 0]))
-        lost.append(len(cur.failed_discs) + astray)
+        lost.append((len(cur.failed_discs), astray))
         return real(sites, near, cur, cells, extra, required, sectors, far)
 
     monkeypatch.setattr(B, "_exact_walks", counted)
     full_check(c, r, box)
-    assert lost[0] > 0
+    assert lost[0][0 if mode == "box" else 1] > 0  # (box: walks that did not close; hull: astray)
 
 
 def _incomplete_walks(c, r, box, k):
@@ -1141,7 +1141,7 @@ def test_confirmation_keys_do_not_overflow_near_the_site_limit():
 @pytest.mark.parametrize("box", [Box(0.0, 0.0, 1.0, 1.0), None], ids=["box", "hull"])
 def test_confirmation_by_lookups_in_the_finders_rows_against_brute_force(box):
     """_unconfirmed looks each row's two other rotations up in their finders' rows (which the
-    walks give together); with the rows shuffled it sorts every row's code instead. Both must
+    walks give together); rows shuffled are put together by finder first. Both must
     be the brute-force answer, on walks with rows dropped (vertices some disc did not find)."""
     import gdmesh.partition.build as B
     from gdmesh.geometry.sites import Sites
@@ -1172,13 +1172,13 @@ def test_confirmation_by_lookups_in_the_finders_rows_against_brute_force(box):
                         want.setdefault(m, set()).update(x for x in t if x != m)
     grouped = np.flatnonzero(keep)
     shuffled = rng.permutation(grouped)
-    assert B._unfound_codes(res.vertex_sites[grouped], n, sites.n_sites)[1]
-    assert not B._unfound_codes(res.vertex_sites[shuffled], n, sites.n_sites)[1]
+    assert B._finder_runs(res.vertex_sites[grouped], n)[2]
+    assert not B._finder_runs(res.vertex_sites[shuffled], n)[2]
     assert len(want) > 20
     assert B._unconfirmed(sites, rows(grouped), None) == want
     assert B._unconfirmed(sites, rows(shuffled), None) == want
     # disc 2 found nothing: (0, 1, 2) is unfound, whatever the last row is
-    codes, _ = B._unfound_codes(np.array([[0, 1, 2], [1, 2, 0], [3, 0, 1]]), 4, 4)
+    codes = B._unfound_codes(np.array([[0, 1, 2], [1, 2, 0], [3, 0, 1]]), 4, 4)
     assert sorted(codes.tolist()) == [(0 * 4 + 1) * 4 + 2, (0 * 4 + 1) * 4 + 3]
 
 
@@ -1286,20 +1286,6 @@ def test_rotation_codes_match_canonical_triples():
     canon = canonical_triples(t)
     assert np.array_equal(code, triple_codes(canon, v))
     assert np.array_equal(canon[np.arange(len(t)), corner], t[:, 0])  # where the first site went
-
-
-@pytest.mark.parametrize("v", [1000, 2_000_000])
-def test_sorted_code_corner_pairs_both_ways(v):
-    """Packed into one word where code * 4 + corner fits in int64, lexsorted where it does not."""
-    from gdmesh.partition.build import _sorted_pairs
-
-    rng = np.random.default_rng(5)
-    codes = rng.integers(0, v ** 3 // 2, 4000) // 7 * 7  # many repeated codes
-    codes[1::2] = codes[::2]  # every code twice
-    corner = rng.integers(0, 3, 4000)
-    c, k = _sorted_pairs(codes, corner, v)
-    o = np.lexsort((corner, codes))
-    assert np.array_equal(c, codes[o]) and np.array_equal(k, corner[o])
 
 
 @pytest.mark.parametrize("layout", ["uniform", "clustered", "collinear", "one disc"])

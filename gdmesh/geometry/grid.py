@@ -46,16 +46,16 @@ def _bucket(points, x0, y0, h, nx, ny):
 
 
 @njit(cache=True, nogil=True)
-def counting_index(keys, v, dtype=np.int64):
+def counting_index(keys, v):
     """CSR of the positions of each key 0..v-1 in ``keys``: (indptr, positions), positions
-    in increasing order (a stable counting sort), of ``dtype``."""
+    in increasing order (a stable counting sort)."""
     indptr = np.zeros(v + 1, np.int64)
     for x in keys:
         indptr[x + 1] += 1
     for k in range(v):
         indptr[k + 1] += indptr[k]
     fill = indptr[:-1].copy()
-    at = np.empty(len(keys), dtype)
+    at = np.empty(len(keys), np.int64)
     for pos in range(len(keys)):
         x = keys[pos]
         at[fill[x]] = pos

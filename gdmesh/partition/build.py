@@ -596,7 +596,7 @@ def _conflict_lists(centres, radii, normals, offsets, n, grid, r_lo, r_hi, cells
             if extra[d, k] >= 0:
                 items = _push(items, q, extra[d, k])
                 q += 1
-        # sorted and unique (a hull neighbour twice made false ties)
+        # sorted and unique (a boundary site or an extra column may also rise above)
         items[a:q].sort()
         w = a
         for p in range(a, q):
@@ -795,19 +795,25 @@ def _rows_with(vertex_sites, mark):
 
 @njit(cache=True, nogil=True)
 def _owned_rows(live, sites, tie):
-    """How many live rows are owned: found by the vertex's smallest site, or at a tie."""
+    """How many live rows are owned (_owned)."""
     count = 0
     for r in range(len(live)):
-        count += live[r] and (tie[r] or (sites[r, 0] < sites[r, 1] and sites[r, 0] < sites[r, 2]))
+        count += live[r] and _owned(sites, tie, r)
     return count
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _owned(sites, tie, r):
+    """Row r is the one triangles are assembled from: found by the vertex's smallest site,
+    or at a co-circular tie (assemble_triangles)."""
+    return tie[r] or (sites[r, 0] < sites[r, 1] and sites[r, 0] < sites[r, 2])
 
 
 @njit(cache=True, nogil=True)
 def _pack_owned(live, sites, x, t, tie, o_sites, o_x, o_t, o_tie, q):
-    """The owned live rows (_owned_rows) copied to rows q, q + 1, ... of the outputs; returns
-    the next free row."""
+    """The owned live rows copied to rows q, q + 1, ... of the outputs; returns the next free row."""
     for r in range(len(live)):
-        if live[r] and (tie[r] or (sites[r, 0] < sites[r, 1] and sites[r, 0] < sites[r, 2])):
+        if live[r] and _owned(sites, tie, r):
             for k in range(3):
                 o_sites[q, k] = sites[r, k]
             o_x[q, 0], o_x[q, 1], o_t[q], o_tie[q] = x[r, 0], x[r, 1], t[r], tie[r]
@@ -846,15 +852,6 @@ def vertex_events(sites, hull) -> WalkResult:
     return _walk_rounds(sites, hull)
 
 
-def _sorted_pairs(codes, corner, v):
-    """(codes, corner) pairs in sorted order; one packed sort (no permutation) where code * 4 + corner fits."""
-    if 4 * v ** 3 < 2 ** 63:
-        packed = np.sort(codes * 4 + corner)
-        return packed >> 2, packed & 3
-    o = np.lexsort((corner, codes))
-    return codes[o], corner[o]
-
-
 def _unconfirmed(sites, res, hull) -> dict:
     """Discs whose vertices (or hull edges) their neighbours do not confirm: disc -> sites to add.
 
@@ -864,19 +861,19 @@ def _unconfirmed(sites, res, hull) -> dict:
     n, v = sites.n_discs, sites.n_sites
     vs, vx, vtie = res.vertex_sites, res.vertex_x, res.vertex_tie
     # each disc corner of a vertex must find it (once or more)
-    keys, grouped = _unfound_codes(vs, n, v)
-    codes = None
-    if not grouped:  # (a disc's rows not together: every row's code, sorted)
-        codes, corner = rotation_codes(vs, v)
-        keys = _short_codes(*_sorted_pairs(codes, corner, v), v, n)
+    keys = _unfound_codes(vs, n, v)
     need: dict = {}
     if vtie.any():
-        codes = rotation_codes(vs, v)[0] if codes is None else codes
-        tie_keys = np.unique(codes[vtie])
         # co-circular sites: the discs find different triples at one point; it is
-        # confirmed when every disc of the polygon found some triple there
-        at = np.flatnonzero(np.isin(codes, tie_keys))
-        ok_keys = _confirmed_polygons(sites, canonical_triples(vs[at]), vx[at], vs[at, 0], codes[at])
+        # confirmed when every disc of the polygon found some triple there. (The rows of
+        # those triples are found by their sites: codes of those rows only, not of all 6e6.)
+        mark = np.zeros(v, bool)
+        mark[vs[vtie]] = True
+        near = np.flatnonzero(mark[vs[:, 0]])
+        codes = rotation_codes(vs[near], v)[0]
+        hit = np.isin(codes, np.unique(codes[vtie[near]]))
+        at = near[hit]
+        ok_keys = _confirmed_polygons(sites, canonical_triples(vs[at]), vx[at], vs[at, 0], codes[hit])
         keys = keys[~np.isin(keys, ok_keys)]
     # a vertex not found by all its discs is wrong or missed: walk all of them again
     for key in keys.tolist():
@@ -898,14 +895,15 @@ def _unfound_codes(vs, n, v):
     """The codes (sorted, unique) of the vertices a disc of theirs did not find, from each
     row (i, j, k) found by i: j must have found (j, k, i), and k (k, i, j). By lookups in
     the finders' own rows, which the walks give together (no sort of the 6e6 rows' codes:
-    at 10^6, 0.35-0.6 s of it fresh pages); ``grouped`` False where a disc's rows are not."""
+    at 10^6, 0.35-0.6 s of it fresh pages); rows given otherwise are put together first."""
     triple_codes(vs[:0], v)  # the overflow check
     vs = np.ascontiguousarray(vs, np.int64)
     first, last, grouped = _finder_runs(vs, n)
     if not grouped:
-        return np.empty(0, np.int64), False
+        vs = vs[np.argsort(vs[:, 0], kind="stable")]
+        first, last, grouped = _finder_runs(vs, n)
     parts = on_cores(lambda span: _lookup_unfound(vs, n, v, first, last, span[0], span[1]), row_spans(len(vs)))
-    return np.unique(np.concatenate(parts)), True
+    return np.unique(np.concatenate(parts))
 
 
 @njit(cache=True, nogil=True)
@@ -944,27 +942,6 @@ def _lookup_unfound(vs, n, v, first, last, start, stop):
             out[q] = min(min((a * v + b) * v + c, (b * v + c) * v + a), (c * v + a) * v + b)
             q += 1
     return out[:q].copy()
-
-
-@njit(cache=True, nogil=True)
-def _short_codes(codes, corner, v, n):
-    """The codes, in sorted (code, corner) pairs, that fewer corners found than the
-    triple has discs."""
-    out = np.empty(len(codes), np.int64)
-    found = 0
-    start = 0
-    while start < len(codes):
-        stop, corners = start + 1, 1
-        while stop < len(codes) and codes[stop] == codes[start]:
-            corners += corner[stop] != corner[stop - 1]
-            stop += 1
-        key = codes[start]
-        discs = (key // (v * v) < n) + ((key // v) % v < n) + (key % v < n)
-        if corners < discs:
-            out[found] = key
-            found += 1
-        start = stop
-    return out[:found].copy()
 
 
 def _confirmed_polygons(sites, triples, xs, finder, codes):
