@@ -8,6 +8,7 @@ files through the command line; here each one has its own test, by name.
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -136,6 +137,38 @@ BAD_INPUTS = {
                              "{path}:3:", "four numbers"),
     "box_nan_json": Bad("box_nan.json", json_items(disc(1, 1, 0.5), box=((0, 0), (float("nan"), 10))),
                         "{path}: domain.box[1][0]", "not a finite number"),
+    # misspelt or misplaced names: each would otherwise silently change what the file means
+    # (the hull instead of the box, the default material), so each is refused by name and place
+    "misspelt_domain_json": Bad("domian.json", json_items(disc(1, 1, 0.5)).replace('"domain"', '"domian"'),
+                                "{path}: top level", "unknown key 'domian' (did you mean 'domain'?)"),
+    "misspelt_inclusions_json": Bad("inclusion.json", json_items(disc(1, 1, 0.5)).replace('"inclusions"',
+                                                                                          '"inclusion"'),
+                                    "{path}: top level", "unknown key 'inclusion' (did you mean 'inclusions'?)"),
+    "misspelt_box_json": Bad("bbox.json", json_items(disc(1, 1, 0.5)).replace('"box"', '"bbox"'),
+                             "{path}: domain", "unknown key 'bbox' (did you mean 'box'?)"),
+    "misspelt_material_json": Bad("materail.json", json_items(disc(1, 1, 0.5), disc(3, 1, 0.5, materail="glass")),
+                                  "{path}: inclusions[1]",
+                                  "unknown key 'materail' for a disc (did you mean 'material'?)"),
+    "misspelt_radius_json": Bad("radus.json", json_items({"center": [1, 1], "radus": 0.5}),
+                                "{path}: inclusions[0]", "unknown key 'radus' for a disc (did you mean 'radius'?)"),
+    "misspelt_shape_json": Bad("disk.json", json_items({"shape": "disk", "center": [1, 1], "radius": 0.5}),
+                               "{path}: inclusions[0]", "unknown shape 'disk' (did you mean 'disc'?)"),
+    "unknown_key_json": Bad("colour.json", json_items(disc(1, 1, 0.5, colour="red")), "{path}: inclusions[0]",
+                            "unknown key 'colour' for a disc (known: shape, material, center, centre, radius)"),
+    "center_and_centre_json": Bad("centres.json", json_items({**disc(1, 1, 0.5), "centre": [2, 2]}),
+                                  "{path}: inclusions[0]", "not both"),
+    "misspelt_box_directive_csv": Bad("bbox.csv", CSV_HEAD.replace("# box:", "# bbox:") + GOOD[0] + "\n",
+                                      "{path}:3:", "unknown directive 'bbox' (did you mean 'box'?)"),
+    "capitalised_box_directive_csv": Bad("Box.csv", CSV_HEAD.replace("# box:", "# Box:") + GOOD[0] + "\n",
+                                         "{path}:3:", "unknown directive 'Box' (did you mean 'box'?)"),
+    "box_directive_after_the_header_csv": Bad("late_box.csv", "x,y,r\n1,1,0.5\n# box: 0,0,10,10\n3,1,0.5\n",
+                                              "{path}:3:", "must come before the header row (line 1)"),
+    "second_box_directive_csv": Bad("two_boxes.csv", "# box: 0,0,10,10\n# box: 0,0,20,20\nx,y,r\n1,1,0.5\n",
+                                    "{path}:2:", "a second '# box:' directive (the first is {path}:1)"),
+    "misspelt_material_column_csv": Bad("materail.csv", "# c\nx,y,r,materail\n1,1,0.5,glass\n", "{path}:2:",
+                                        "unknown column 'materail' (did you mean 'material'?)"),
+    "misspelt_radius_column_csv": Bad("rr.csv", "# c\nx,y,rr\n1,1,0.5\n", "{path}:2:",
+                                      "unknown column 'rr' (did you mean 'r'?)"),
 }
 
 
@@ -351,6 +384,110 @@ def test_unreadable_file(tmp_path, monkeypatch):
     with pytest.raises(InputError, match="locked.csv: cannot read the file .*Permission denied"):
         read_inclusions(str(path))
 
+
+
+def test_misspelt_domain_json(tmp_path):
+    refusal(tmp_path, "misspelt_domain_json")
+
+
+def test_misspelt_inclusions_json(tmp_path):
+    refusal(tmp_path, "misspelt_inclusions_json")
+
+
+def test_misspelt_box_json(tmp_path):
+    refusal(tmp_path, "misspelt_box_json")
+
+
+def test_misspelt_material_json(tmp_path):
+    refusal(tmp_path, "misspelt_material_json")
+
+
+def test_misspelt_radius_json(tmp_path):
+    refusal(tmp_path, "misspelt_radius_json")
+
+
+def test_misspelt_shape_json(tmp_path):
+    refusal(tmp_path, "misspelt_shape_json")
+
+
+def test_unknown_key_json(tmp_path):
+    refusal(tmp_path, "unknown_key_json")
+
+
+def test_center_and_centre_json(tmp_path):
+    refusal(tmp_path, "center_and_centre_json")
+
+
+def test_misspelt_box_directive_csv(tmp_path):
+    refusal(tmp_path, "misspelt_box_directive_csv")
+
+
+def test_capitalised_box_directive_csv(tmp_path):
+    refusal(tmp_path, "capitalised_box_directive_csv")
+
+
+def test_box_directive_after_the_header_csv(tmp_path):
+    refusal(tmp_path, "box_directive_after_the_header_csv")
+
+
+def test_second_box_directive_csv(tmp_path):
+    refusal(tmp_path, "second_box_directive_csv")
+
+
+def test_misspelt_material_column_csv(tmp_path):
+    refusal(tmp_path, "misspelt_material_column_csv")
+
+
+def test_misspelt_radius_column_csv(tmp_path):
+    refusal(tmp_path, "misspelt_radius_column_csv")
+
+
+def test_other_comments_stay_comments_and_metadata_is_free(tmp_path):
+    """What stays allowed: comments of any other form (also 'NAME:' far from a directive, and after
+    the header), comments after data on a line, and JSON's free-form "metadata" of any shape."""
+    csv = tmp_path / "ok.csv"
+    csv.write_text("# source: micrograph 12\n#   note: the box follows\n# box: 0,0,10,10\nx,y,r\n"
+                   "# operator: A. N. Other\n1,1,0.5  # box: not a directive here\n3,1,0.5\n# todo: more\n")
+    inc = read_inclusions(str(csv))
+    assert inc.box == Box(0, 0, 10, 10) and len(inc) == 2
+    doc = json.loads(json_items(disc(1, 1, 0.5)))
+    for meta in ({"micrograph": 12, "operator": "A. N. Other"}, [1, "two"], "free text", None):
+        path = tmp_path / "ok.json"
+        path.write_text(json.dumps({"metadata": meta, **doc}))
+        inc = read_inclusions(str(path))
+        assert inc.box == Box(0, 0, 10, 10) and len(inc) == 1
+
+
+def test_the_same_words_in_both_formats(tmp_path):
+    """A misspelt box and material read the same in CSV and JSON: 'did you mean' the same name."""
+    pairs = [("misspelt_box_directive_csv", "misspelt_box_json"),
+             ("misspelt_material_column_csv", "misspelt_material_json")]
+    for csv_name, json_name in pairs:
+        a, b = refusal(tmp_path, csv_name), refusal(tmp_path, json_name)
+        hint = re.compile(r"\(did you mean '(\w+)'\?\)")
+        assert hint.search(a)[1] == hint.search(b)[1]
+
+
+def test_a_new_shape_or_domain_option_adds_its_names_in_one_place(tmp_path, monkeypatch):
+    """The tables are the whole truth: a key added to a shape's table is read, and the
+    misspelling of it refused, with no other change."""
+    from gdmesh.inclusions import readers
+
+    def ball(item, where):
+        return readers._point(item["center"], where), readers._number(item["r"], where)
+
+    monkeypatch.setitem(readers.SHAPES, "ball", readers.JsonShape(ball, ("center", "r")))
+    path = tmp_path / "ball.json"
+    path.write_text(json_items({"shape": "ball", "center": [1, 1], "r": 0.5}))
+    assert read_inclusions(str(path)).radii.tolist() == [0.5]
+    path.write_text(json_items({"shape": "ball", "center": [1, 1], "r": 0.5, "radius": 0.5}))
+    with pytest.raises(InputError, match="unknown key 'radius' for a ball"):
+        read_inclusions(str(path))
+    monkeypatch.setitem(readers.CSV_DIRECTIVES, "periodic", lambda text, where: text)
+    csv = tmp_path / "p.csv"
+    csv.write_text("# periodc: x\nx,y,r\n1,1,0.5\n")
+    with pytest.raises(InputError, match="did you mean 'periodic'"):
+        read_inclusions(str(csv))
 
 def test_good_files_around_the_bad_ones_are_accepted(tmp_path):
     # the bad files differ from these only in the bad spot: the checks do not refuse good input

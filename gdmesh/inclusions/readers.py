@@ -1,7 +1,11 @@
 """Readers for inclusion files (CSV and JSON) into one InclusionSet.
 
-Both readers fill the same arrays; the per-shape knowledge lives in SHAPES
-(JSON) and CSV_SHAPES (CSV columns), so a new shape touches only those tables.
+Both readers fill the same arrays; every name a file may use lives in one table
+per format (CSV: CSV_SHAPES, CSV_OPTIONAL, CSV_DIRECTIVES; JSON: SHAPES,
+JSON_ITEM_KEYS, JSON_DOMAIN, JSON_TOP_KEYS), so a new shape or domain option
+touches only those tables, and any other name is refused by name and place,
+with the nearest known one ("did you mean 'box'?"): a misspelt key must never
+silently change what a file means.
 Valid input takes a fast path (a CSV of plain numbers: a compiled scan,
 plain_csv.py; else np.loadtxt, or json); when it fails, a slow line-by-line
 pass finds the exact place to name in the message.
@@ -9,12 +13,14 @@ pass finds the exact place to name in the message.
 
 from __future__ import annotations
 
+import difflib
 import io
 import json
 import math
 import re
 import sys
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -23,13 +29,31 @@ from gdmesh.errors import InputError
 from gdmesh.inclusions.model import DEFAULT_MATERIAL, Box, InclusionSet, material_index
 from gdmesh.inclusions.plain_csv import plain_rows
 
-# CSV: the numeric columns of each shape, and the optional ones
-CSV_SHAPES = {"disc": ("x", "y", "r")}
-CSV_OPTIONAL = ("material",)
+
+def parse_box(text: str, where: str) -> Box:
+    """"X0,Y0,X1,Y1" -> Box (its validity is checked by validate_box)."""
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) != 4:
+        raise InputError(f"{where}: a box is X0,Y0,X1,Y1 (four numbers), got {text!r}")
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise InputError(f"{where}: a box is X0,Y0,X1,Y1 (four numbers), got {text!r}") from None
+    return Box(*values)
+
+
+def _json_box(value, where: str) -> Box:
+    """[[x0, y0], [x1, y1]] -> Box."""
+    if not (isinstance(value, list) and len(value) == 2):
+        raise InputError(f"{where}: expected [[x0, y0], [x1, y1]]")
+    lo, hi = _point(value[0], f"{where}[0]"), _point(value[1], f"{where}[1]")
+    return Box(lo[0], lo[1], hi[0], hi[1])
 
 
 def _disc_from_json(item: dict, where: str):
     """A JSON disc item -> (centre (2,), radius)."""
+    if "center" in item and "centre" in item:
+        raise InputError(f"{where}: give one of \"center\" and \"centre\", not both")
     centre = item.get("center", item.get("centre"))
     if centre is None:
         raise InputError(f"{where}: a disc needs \"center\": [x, y]")
@@ -38,8 +62,45 @@ def _disc_from_json(item: dict, where: str):
     return _point(centre, f"{where}.center"), _number(item["radius"], f"{where}.radius")
 
 
-# JSON: shape name -> parser of one item
-SHAPES = {"disc": _disc_from_json}
+@dataclass(frozen=True)
+class JsonShape:
+    """A JSON shape: the parser of one item (-> centre, radius) and the keys it reads."""
+
+    parse: callable
+    keys: tuple[str, ...]
+
+
+# ---------------------------------------------------------------- the names each format knows
+
+# CSV: the numeric columns of each shape, the optional columns, and the directives
+# ("# NAME: value" comments before the header row) with the parsers of their values
+CSV_SHAPES = {"disc": ("x", "y", "r")}
+CSV_OPTIONAL = ("material",)
+CSV_DIRECTIVES = {"box": parse_box}
+
+# JSON: shape name -> JsonShape; the keys every item may have besides its shape's; the
+# domain's options (the same as the CSV directives) with their parsers; the top level
+SHAPES = {"disc": JsonShape(_disc_from_json, ("center", "centre", "radius"))}
+JSON_ITEM_KEYS = ("shape", "material")
+JSON_DOMAIN = {"box": _json_box}
+FREE_FORM_KEY = "metadata"  # the user's own data, any JSON value, never read (JSON has no comments)
+JSON_TOP_KEYS = ("inclusions", "domain", FREE_FORM_KEY)
+
+
+def unknown_name(what: str, name: str, known, context: str = "") -> str:
+    """"unknown key 'domian' (did you mean 'domain'?)": the nearest known name if one is close
+    (difflib's ratio >= 0.6, letter case aside), else the list of the known ones. The same
+    words in both formats: column, directive (CSV), key (JSON), shape."""
+    known = list(known)
+    lower = {k.lower(): k for k in known}
+    close = difflib.get_close_matches(name.lower(), list(lower), n=1, cutoff=0.6)
+    hint = f"did you mean {lower[close[0]]!r}?" if close else f"known: {', '.join(known)}"
+    return f"unknown {what} {name!r}{context} ({hint})"
+
+
+def _close_to(name: str, known) -> bool:
+    lower = [k.lower() for k in known]
+    return bool(difflib.get_close_matches(name.lower(), lower, n=1, cutoff=0.6))
 
 
 def read_inclusions(path: str, fmt: str | None = None) -> InclusionSet:
@@ -99,7 +160,7 @@ def _data_lines(text: str):
             yield number, [f.strip() for f in body.split(",")]
 
 
-BOX_COMMENT = re.compile(r"^\s*#\s*box\s*:\s*(.*)$", re.IGNORECASE)
+DIRECTIVE = re.compile(r"#[ \t]*([A-Za-z][\w-]*)[ \t]*:(.*)")  # "# NAME: value" (where a line starts)
 BLANKISH = re.compile(r"^[^\S\n]+(?=#|$)", re.MULTILINE)  # the spaces of a blank line or before a comment
 
 
@@ -108,19 +169,21 @@ def _read_csv(text: str, source: str, ascii_bytes: bytes | None = None) -> Inclu
     rows = _data_lines(text)
     header_line, header = next(rows, (None, None))
     if header is None:
+        _csv_directives(text, source, None)  # (a misspelt directive is the better message)
         raise InputError(f"{source}: no header row (only comments and blank lines)")
-    box, box_where = _csv_box(text, source, header_line)
+    directives = _csv_directives(text, source, header_line)
+    box, box_where = directives.get("box", (None, None))
     columns = [h.lower() for h in header]
     shape = next((s for s, cols in CSV_SHAPES.items() if set(cols) <= set(columns)), None)
+    known = set(CSV_OPTIONAL).union(*CSV_SHAPES.values()) if shape is None else \
+        set(CSV_SHAPES[shape]) | set(CSV_OPTIONAL)
+    for name, original in zip(columns, header):
+        if name not in known:
+            raise InputError(f"{source}:{header_line}: " + unknown_name("column", original, sorted(known)))
     if shape is None:
         wanted = " or ".join(",".join(c) for c in CSV_SHAPES.values())
         raise InputError(f"{source}:{header_line}: the header must name the columns {wanted} "
                          f"(got {','.join(header)})")
-    known = set(CSV_SHAPES[shape]) | set(CSV_OPTIONAL)
-    for name in columns:
-        if name not in known:
-            raise InputError(f"{source}:{header_line}: unknown column {name!r} "
-                             f"(known: {', '.join(sorted(known))})")
     if len(set(columns)) != len(columns):
         raise InputError(f"{source}:{header_line}: a column is named twice")
     numeric = [columns.index(c) for c in CSV_SHAPES[shape]]
@@ -148,6 +211,45 @@ def _read_csv(text: str, source: str, ascii_bytes: bytes | None = None) -> Inclu
     ids_names = material_index(names) if names is not None else ((DEFAULT_MATERIAL,), np.zeros(len(values), np.int32))
     return InclusionSet(values[:, :2], values[:, 2], ids_names[1], ids_names[0], box, source, locate,
                         box_where)
+
+
+def _csv_directives(text: str, source: str, header_line: int | None) -> dict:
+    """name -> (value, "file:line") of the directives ("# box: x0,y0,x1,y1") before the header row.
+
+    A comment "# NAME: ..." on a line of its own is a directive if NAME is a known one (it
+    must then come before the header, once), refused if NAME is close to one (# bbox:,
+    # Box:), and otherwise a comment like any other (# source: micrograph 12). Only the
+    comments are looked at (no split of the lines: 10^6 rows without one cost 5 ms).
+    """
+    found, line, counted = {}, 1, 0
+    for at in _hashes(text):
+        match = DIRECTIVE.match(text, at)
+        start = text.rfind("\n", 0, at) + 1
+        if match is None or text[start:at].strip():  # (a comment after data on the line: not a directive)
+            continue
+        line += text.count("\n", counted, at)
+        counted = at
+        name, where = match.group(1), f"{source}:{line}"
+        if name not in CSV_DIRECTIVES:
+            if _close_to(name, CSV_DIRECTIVES):
+                raise InputError(f"{where}: " + unknown_name("directive", name, CSV_DIRECTIVES)
+                                 + "; a plain comment has no ':' after its first word")
+            continue
+        if header_line is not None and line > header_line:
+            raise InputError(f"{where}: the directive '# {name}:' must come before the header row "
+                             f"(line {header_line})")
+        if name in found:
+            raise InputError(f"{where}: a second '# {name}:' directive (the first is {found[name][1]})")
+        found[name] = (CSV_DIRECTIVES[name](match.group(2).strip(), where), where)
+    return found
+
+
+def _hashes(text: str):
+    """The places of every '#' (str.find: 20 times faster than a regular expression's scan)."""
+    at = text.find("#")
+    while at >= 0:
+        yield at
+        at = text.find("#", at + 1)
 
 
 def _read_rows(text: str, start: int, source: str, columns: list[str], numeric: list[int]):
@@ -183,28 +285,6 @@ def _parse_rows(body: str, columns: list[str], numeric: list[int]):
         if values.shape[0]:
             _check_column_count(body, len(columns), values.shape[0])
     return values, names
-
-
-def _csv_box(text: str, source: str, header_line: int) -> tuple[Box | None, str | None]:
-    """A comment "# box: x0,y0,x1,y1" before the header gives the domain box
-    (and the place that names it in messages)."""
-    for number, line in enumerate(text.split("\n", header_line - 1)[: header_line - 1], start=1):
-        match = BOX_COMMENT.match(line)
-        if match:
-            return parse_box(match.group(1), f"{source}:{number}"), f"{source}:{number}"
-    return None, None
-
-
-def parse_box(text: str, where: str) -> Box:
-    """"X0,Y0,X1,Y1" -> Box (its validity is checked by validate_box)."""
-    parts = [p.strip() for p in text.split(",")]
-    if len(parts) != 4:
-        raise InputError(f"{where}: a box is X0,Y0,X1,Y1 (four numbers), got {text!r}")
-    try:
-        values = [float(p) for p in parts]
-    except ValueError:
-        raise InputError(f"{where}: a box is X0,Y0,X1,Y1 (four numbers), got {text!r}") from None
-    return Box(*values)
 
 
 def _check_column_count(body: str, ncols: int, nrows: int):
@@ -256,41 +336,48 @@ def _read_json(text: str, source: str) -> InclusionSet:
         raise InputError(f"{source}:{exc.lineno}:{exc.colno}: invalid JSON: {exc.msg}") from None
     except (ValueError, RecursionError) as exc:  # an integer of > 4300 digits; nesting too deep
         raise InputError(f"{source}: invalid JSON: {str(exc).split(';')[0]}") from None
+    if isinstance(doc, dict):
+        _known_keys(doc, JSON_TOP_KEYS, f"{source}: top level")
     if not isinstance(doc, dict) or not isinstance(doc.get("inclusions"), list):
         raise InputError(f"{source}: expected an object with a list \"inclusions\"")
+    domain = doc.get("domain")
+    domain = {} if domain is None else domain
+    if not isinstance(domain, dict):
+        raise InputError(f"{source}: domain: expected an object like {{\"box\": [[x0, y0], [x1, y1]]}}")
+    _known_keys(domain, JSON_DOMAIN, f"{source}: domain")
+    options = {name: parse(domain[name], f"{source}: domain.{name}") for name, parse in JSON_DOMAIN.items()
+               if name in domain}
     items = doc["inclusions"]
     if not items:
         raise InputError(f"{source}: \"inclusions\" is empty")
     centres = np.empty((len(items), 2))
     radii = np.empty(len(items))
     materials = []
+    item_keys = {name: frozenset(JSON_ITEM_KEYS + shape.keys) for name, shape in SHAPES.items()}
     for k, item in enumerate(items):
         where = f"{source}: inclusions[{k}]"
         if not isinstance(item, dict):
             raise InputError(f"{where}: expected an object, got {type(item).__name__}")
         shape = item.get("shape", "disc")
-        parse = SHAPES.get(shape) if isinstance(shape, str) else None
-        if parse is None:
-            raise InputError(f"{where}: unknown shape {shape!r} (known: {', '.join(SHAPES)})")
-        centres[k], radii[k] = parse(item, where)
+        if not isinstance(shape, str) or shape not in SHAPES:
+            raise InputError(f"{where}: " + unknown_name("shape", str(shape), SHAPES))
+        if not item_keys[shape].issuperset(item):
+            _known_keys(item, JSON_ITEM_KEYS + SHAPES[shape].keys, where, f" for a {shape}")
+        centres[k], radii[k] = SHAPES[shape].parse(item, where)
         material = item.get("material", DEFAULT_MATERIAL)
         if not isinstance(material, str) or not material:
             raise InputError(f"{where}.material: expected a non-empty string")
         materials.append(material)
     names, ids = material_index(materials)
-    box = None
-    domain = doc.get("domain")
-    if domain is not None:
-        if not isinstance(domain, dict):
-            raise InputError(f"{source}: domain: expected an object like {{\"box\": [[x0, y0], [x1, y1]]}}")
-        if "box" in domain:
-            b = domain["box"]
-            if not (isinstance(b, list) and len(b) == 2):
-                raise InputError(f"{source}: domain.box: expected [[x0, y0], [x1, y1]]")
-            lo, hi = _point(b[0], f"{source}: domain.box[0]"), _point(b[1], f"{source}: domain.box[1]")
-            box = Box(lo[0], lo[1], hi[0], hi[1])
-    return InclusionSet(centres, radii, ids, names, box, source, lambda i: f"{source}: inclusions[{i}]",
-                        f"{source}: domain.box")
+    return InclusionSet(centres, radii, ids, names, options.get("box"), source,
+                        lambda i: f"{source}: inclusions[{i}]", f"{source}: domain.box")
+
+
+def _known_keys(obj: dict, known, where: str, context: str = "") -> None:
+    """Refuse the first key of ``obj`` not in ``known``, by name, with the nearest known one."""
+    for key in obj:
+        if key not in known:
+            raise InputError(f"{where}: " + unknown_name("key", key, known, context))
 
 
 def _number(value, where: str) -> float:
