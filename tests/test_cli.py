@@ -299,7 +299,7 @@ def test_atomic_output_into_a_missing_directory_is_an_input_error(tmp_path):
     from gdmesh.errors import InputError
     from gdmesh.io.atomic import atomic_output
 
-    with pytest.raises(InputError, match="cannot write"):
+    with pytest.raises(InputError, match="does not exist"):
         with atomic_output(str(tmp_path / "missing" / "x.csv")) as f:
             f.write(b"never")
     assert list(tmp_path.iterdir()) == []

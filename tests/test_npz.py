@@ -6,6 +6,7 @@ import errno
 import io
 import os
 import shutil
+import stat
 import subprocess
 import zipfile
 
@@ -76,21 +77,49 @@ needs_o_direct = pytest.mark.skipif(not hasattr(os, "O_DIRECT"), reason="no O_DI
 
 
 @needs_o_direct
-def test_o_direct_refused_at_open(tmp_path, monkeypatch):
-    """A file system without O_DIRECT (tmpfs) refuses the open: the same bytes the usual way."""
-    real_open = os.open
+def test_o_direct_refused_when_set(tmp_path, monkeypatch):
+    """A file system without O_DIRECT (older tmpfs) refuses the flag: the same bytes the usual way."""
+    import fcntl
 
-    refused = []
+    real_fcntl, refused = fcntl.fcntl, []
 
-    def no_direct_open(path, flags, *a):
-        if flags & os.O_DIRECT:
-            refused.append(path)
+    def no_direct(fd, cmd, arg=0):
+        if cmd == fcntl.F_SETFL and arg & os.O_DIRECT:
+            refused.append(fd)
             raise OSError(errno.EINVAL, "Invalid argument")
-        return real_open(path, flags, *a)
+        return real_fcntl(fd, cmd, arg)
 
-    monkeypatch.setattr(npz.os, "open", no_direct_open)
+    monkeypatch.setattr(fcntl, "fcntl", no_direct)
     write_npz(str(tmp_path / "a.npz"), sample_arrays())
     assert refused and (tmp_path / "a.npz").read_bytes() == stream_bytes(sample_arrays())
+
+
+@needs_o_direct
+def test_a_fifo_gets_the_plain_stream(tmp_path):
+    """A FIFO is written through as a plain stream (never O_DIRECT, never cut back to a length),
+    whole, to a reader that reads in short pieces."""
+    import threading
+
+    fifo = tmp_path / "a.npz"
+    os.mkfifo(fifo)
+    got = []
+
+    def reader():
+        with open(fifo, "rb", buffering=0) as f:
+            while chunk := f.read(1000):  # (shorter than any block the writer sends)
+                got.append(chunk)
+
+    thread = threading.Thread(target=reader)
+    thread.start()
+    write_npz(str(fifo), sample_arrays())
+    thread.join(30)
+    assert b"".join(got) == stream_bytes(sample_arrays())
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)
+
+
+def test_a_character_device_is_written_through():
+    write_npz(os.devnull, sample_arrays())  # (O_DIRECT and the final ftruncate would refuse it)
+    assert stat.S_ISCHR(os.stat(os.devnull).st_mode)
 
 
 @needs_o_direct

@@ -105,11 +105,13 @@ class _Progress:
 @click.option("--max-attempts", type=click.IntRange(min=1), default=MAX_ATTEMPTS, show_default=True,
               metavar="K", help="RSA is jammed after K consecutive failed trial positions.")
 @output_option("Output file, .csv or .json;")
-def command(count, fraction, radius, distribution, gap, margin, box, seed, method, max_attempts, output):
+@click.option("--format", "fmt", type=click.Choice(["csv", "json"]), default=None,
+              help="Output format (default: from the suffix; '-': csv).")
+def command(count, fraction, radius, distribution, gap, margin, box, seed, method, max_attempts, output, fmt):
     """Random non-overlapping discs in a box (random sequential addition, or growth).
 
     Radii are drawn first and placed large to small. The same arguments give a
-    byte-identical file; another seed gives another one. Exit code 1 when the
+    byte-identical file; another seed gives another one. Exit code 3 when the
     packing jams before reaching -n or --fraction (no file is written).
 
     \b
@@ -119,9 +121,9 @@ def command(count, fraction, radius, distribution, gap, margin, box, seed, metho
     if (count is None) == (fraction is None):
         raise click.UsageError("give exactly one of -n/--count and --fraction")
     suffix = Path(output).suffix.lower()
-    if output != "-" and suffix not in (".csv", ".json"):
-        raise click.BadParameter(f"the output must end in .csv or .json (or be '-'), got {output!r}",
-                                 param_hint="'-o' / '--output'")
+    if fmt is None and output != "-" and suffix not in (".csv", ".json"):
+        raise click.BadParameter(f"the output must end in .csv or .json (or be '-'), or give --format; got "
+                                 f"{output!r}", param_hint="'-o' / '--output'")
     try:
         dist = parse_distribution(distribution, *radius)
     except InputError as exc:
@@ -134,7 +136,7 @@ def command(count, fraction, radius, distribution, gap, margin, box, seed, metho
     finally:
         if progress is not None:
             progress.close()
-    write_inclusions(inc, output)
+    write_inclusions(inc, output, fmt)
     if log.isEnabledFor(logging.WARNING):  # the summary is the point of the run: shown unless -q
         target = f" (target {fraction:g})" if fraction is not None else ""
         click.echo(f"gdmesh: {len(inc)} discs, area fraction {achieved_fraction(inc):.6f}{target}, "

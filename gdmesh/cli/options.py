@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import logging
 import math
-import os
-from pathlib import Path
 
 import click
 
@@ -13,6 +11,7 @@ from gdmesh.errors import InputError
 from gdmesh.inclusions import read_inclusions, validate
 from gdmesh.inclusions.readers import parse_box
 from gdmesh.inclusions.validate import validate_box
+from gdmesh.io.atomic import atomic_output, output_target
 
 log = logging.getLogger("gdmesh")
 
@@ -60,14 +59,20 @@ layers_option = click.option("--layers", type=click.IntRange(1, None), default=1
 
 
 def output_callback(ctx, param, value):
-    """Refuse an output whose directory is missing or not writable before any work is done."""
-    if value is not None and value != "-":
-        parent = Path(value).resolve().parent
-        if not parent.is_dir():
-            raise click.BadParameter(f"the directory of {value!r} does not exist")
-        if not os.access(parent, os.W_OK):
-            raise click.BadParameter(f"the directory of {value!r} is not writable")
+    """Refuse an output that cannot be one (a directory; a missing or unwritable directory; a
+    read-only file) before any work is done. Devices, FIFOs and links are fine: gdmesh.io.atomic."""
+    if value is not None:
+        try:
+            output_target(value)
+        except InputError as exc:
+            raise click.BadParameter(str(exc)) from None
     return value
+
+
+def print_data(text: str) -> None:
+    """``text`` and a newline to stdout, the data channel (a failed write names it: exit 4)."""
+    with atomic_output("-", binary=False) as f:
+        f.write(text + "\n")
 
 
 def output_option(help_text: str, required: bool = True):

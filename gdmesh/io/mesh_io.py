@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gdmesh.io.atomic import atomic_output, atomic_path
+from gdmesh.io.atomic import atomic_output, atomic_path, companion_path
 from gdmesh.io.text import table
 from gdmesh.mesh.reference import GMSH_TYPE, LINE_TYPE
 
@@ -223,15 +223,14 @@ def write_xdmf(mesh, path: str) -> None:
     """OUT.xdmf and OUT.h5 beside it (both atomic; the .h5 appears first)."""
     import h5py
 
-    target = Path(path)
-    h5 = target.with_suffix(".h5")
+    h5 = Path(companion_path(path, ".h5"))  # (beside the file a link ends at: the .xdmf names it relatively)
     arrays = xdmf_arrays(mesh)
     with atomic_path(str(h5)) as tmp:
         with h5py.File(tmp, "w", track_order=True) as f:
             g = f.create_group("mesh")
             for name, a in arrays.items():
                 g.create_dataset(name, data=a)
-    with atomic_output(str(target), binary=True) as f:
+    with atomic_output(path, binary=True) as f:
         f.write(xdmf_text(mesh, h5.name, arrays).encode("ascii"))
 
 

@@ -14,7 +14,9 @@ straight to the disk). Where O_DIRECT is refused the same bytes go the usual way
 
 from __future__ import annotations
 
+import errno
 import os
+import stat
 import struct
 import zlib
 from concurrent.futures import ThreadPoolExecutor
@@ -106,24 +108,34 @@ def write_npz_stream(sink, arrays: dict) -> None:
 
 
 def write_npz(path: str, arrays: dict, direct: bool = True) -> None:
-    """The archive of ``arrays`` into the file ``path`` (O_DIRECT if ``direct`` and allowed)."""
-    flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC
-    fd = -1
-    if direct and hasattr(os, "O_DIRECT"):
-        try:
-            fd = os.open(path, flags | os.O_DIRECT, 0o666)
-        except OSError:  # (a file system without it: tmpfs, some overlays)
-            fd = -1
-    if fd < 0:
-        with open(path, "wb") as f:
-            write_npz_stream(f, arrays)
-        return
-    sink = _AlignedSink(fd)
+    """The archive of ``arrays`` into ``path``: a regular file with O_DIRECT if ``direct``
+    and the file system allows it; anything else (a FIFO, /dev/null) as a plain stream."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_CLOEXEC", 0), 0o666)
     try:
-        write_npz_stream(sink, arrays)
-        sink.close()
+        if direct and _direct(fd):
+            sink = _AlignedSink(fd)
+            write_npz_stream(sink, arrays)
+            sink.close()
+        else:
+            with open(os.dup(fd), "wb") as f:
+                write_npz_stream(f, arrays)
     finally:
         os.close(fd)
+
+
+def _direct(fd: int) -> bool:
+    """Turn O_DIRECT on for ``fd`` if it is a regular file and its file system allows it (not
+    older tmpfs, some overlays). Not on a device (a block device would take it, and then refuse
+    the cut back to the length) nor a FIFO: those are written as a plain stream."""
+    if not (hasattr(os, "O_DIRECT") and stat.S_ISREG(os.fstat(fd).st_mode)):
+        return False
+    import fcntl
+
+    try:
+        fcntl.fcntl(fd, fcntl.F_SETFL, fcntl.fcntl(fd, fcntl.F_GETFL) | os.O_DIRECT)
+    except OSError:
+        return False
+    return True
 
 
 class _AlignedSink:
@@ -161,8 +173,10 @@ class _AlignedSink:
         while len(view):
             try:
                 done = os.write(self.fd, view)
-            except OSError:
+            except OSError as exc:
                 # O_DIRECT refused on this file after all (EINVAL): on without it
+                if exc.errno != errno.EINVAL:
+                    raise
                 import fcntl
 
                 mode = fcntl.fcntl(self.fd, fcntl.F_GETFL)
