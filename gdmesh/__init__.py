@@ -8,6 +8,6 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.0.0"
 
-from gdmesh._kernel_cache import refresh_kernel_cache  # noqa: E402
+from gdmesh._kernel_cache import prepare_kernel_cache  # noqa: E402
 
-refresh_kernel_cache()
+prepare_kernel_cache()  # (before any module imports numba: it reads NUMBA_CACHE_DIR then)

@@ -11,6 +11,7 @@ from click.testing import CliRunner
 from scipy.stats import truncnorm
 
 from gdmesh.cli import cli
+from gdmesh.errors import EXIT_JAMMED
 from gdmesh.generate import JammedError, RadiusDistribution, achieved_fraction, draw_radii, generate
 from gdmesh.generate.rsa import _round_layout, rsa
 from gdmesh.inclusions import Box, close_pairs, read_inclusions, validate
@@ -186,11 +187,11 @@ def test_radii_do_not_depend_on_the_method():
 
 # ---------------------------------------------------------------- jamming and the denser method
 
-def test_rsa_jams_below_the_target_exit_1_and_no_file(tmp_path):
+def test_rsa_jams_below_the_target_exit_3_and_no_file(tmp_path):
     out = tmp_path / "a.csv"
     res = CliRunner().invoke(cli, ["generate", "--fraction", "0.6", "--radius", "0.02", "--box", "0,0,1,1",
                                    "--seed", "1", "--max-attempts", "20000", "-o", str(out)])
-    assert res.exit_code == 1
+    assert res.exit_code == EXIT_JAMMED
     assert res.stderr.startswith("gdmesh: error: RSA jammed at area fraction 0.")
     assert "0.547" in res.stderr and "--method grow" in res.stderr
     assert not out.exists() and list(tmp_path.iterdir()) == []
@@ -223,7 +224,7 @@ def test_grow_jams_with_a_plain_message(tmp_path, monkeypatch):
     out = tmp_path / "a.json"
     res = CliRunner().invoke(cli, ["generate", "--fraction", "0.89", "--radius", "0.03", "--box", "0,0,1,1",
                                    "--seed", "1", "--method", "grow", "-o", str(out)])
-    assert res.exit_code == 1
+    assert res.exit_code == EXIT_JAMMED
     assert "growth jammed at area fraction 0." in res.stderr and "0.84" in res.stderr
     assert not out.exists()
 

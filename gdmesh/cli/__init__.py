@@ -1,15 +1,24 @@
-"""The gdmesh command line: one click group, one module per subcommand."""
+"""The gdmesh command line: one click group, one module per subcommand.
+
+Every way a run can fail ends in one line on stderr and its own exit code
+(gdmesh.errors.EXIT_CODES, classified in gdmesh.cli.faults), never a traceback.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import logging
+import os
+import signal
 import sys
+import traceback
 
 import click
 
 from gdmesh import __version__
-from gdmesh.errors import GdmeshError
+from gdmesh.cli.faults import SIGNAL_CODES, Fault, fault_of, raise_terminated
+from gdmesh.errors import EXIT_CODES, EXIT_OUTPUT
 
 log = logging.getLogger("gdmesh")
 
@@ -18,9 +27,12 @@ log = logging.getLogger("gdmesh")
 #: them at start-up cost 0.25 s (scipy.sparse for the conductivity solver, KD-trees, ...)
 SUBCOMMANDS = ("conductivity", "generate", "info", "mesh", "plot", "partition")
 
+VERBOSITY = "gdmesh.verbosity"  # ctx.meta key of the root context: -v count minus -q count
+
 
 class GdmeshGroup(click.Group):
-    """Turns GdmeshError into one line on stderr and its exit code (no traceback)."""
+    """Loads the subcommands lazily, gives each -v/-q, and turns whatever ends a run
+    (an error, a signal, a bug) into one line on stderr and its exit code."""
 
     def list_commands(self, ctx):
         return list(SUBCOMMANDS)
@@ -28,31 +40,76 @@ class GdmeshGroup(click.Group):
     def get_command(self, ctx, name):
         if name not in SUBCOMMANDS:
             return None
-        return importlib.import_module(f"gdmesh.cli.{name}").command
+        command = importlib.import_module(f"gdmesh.cli.{name}").command
+        if not any(p.name == "verbose" for p in command.params):  # after the subcommand too: gdmesh mesh -v
+            command.params += [_verbosity_option("verbose"), _verbosity_option("quiet")]
+        return command
 
     def invoke(self, ctx):
         try:
             return super().invoke(ctx)
-        except GdmeshError as exc:
-            click.echo(f"gdmesh: error: {exc}", err=True)
-            ctx.exit(exc.exit_code)
+        except (click.exceptions.Exit, click.ClickException, click.exceptions.Abort, SystemExit):
+            raise  # click's own: --help, usage errors (exit 2, its message)
+        except BaseException as exc:  # noqa: B036 (KeyboardInterrupt and SIGTERM: after the with blocks ran)
+            fault = fault_of(exc)
+            report(fault, exc)
+            ctx.exit(fault.code)
 
 
-@click.group(cls=GdmeshGroup, context_settings={"help_option_names": ["-h", "--help"]})
+def report(fault: Fault, exc: BaseException | None = None) -> None:
+    """The fault's line on stderr (and the traceback of a bug under -vv); quiet if stderr is gone."""
+    with contextlib.suppress(OSError, ValueError):
+        if fault.internal and exc is not None and log.isEnabledFor(logging.DEBUG):
+            sys.stderr.write("".join(traceback.format_exception(exc)))
+        if fault.message is not None:
+            sys.stderr.write(f"gdmesh: {fault.message}\n")
+        sys.stderr.flush()
+
+
+def _verbosity_option(name: str) -> click.Option:
+    flag = f"-{name[0]}", f"--{name}"
+    return click.Option(flag, count=True, expose_value=False, callback=_add_verbosity,
+                        help=_VERBOSITY_HELP[name])
+
+
+_VERBOSITY_HELP = {"verbose": "More messages on stderr (-vv for debug).",
+                   "quiet": "Fewer messages on stderr (errors only)."}
+
+
+def _add_verbosity(ctx, param, value):
+    if value:
+        root = ctx.find_root()
+        root.meta[VERBOSITY] = root.meta.get(VERBOSITY, 0) + (value if param.name == "verbose" else -value)
+        _set_level(root.meta[VERBOSITY])
+
+
+class _StderrHandler(logging.StreamHandler):
+    """Messages to stderr; if stderr itself is gone, nothing (not logging's own traceback)."""
+
+    def handleError(self, record):
+        pass
+
+
+def _set_level(verbosity: int) -> None:
+    log.setLevel(max(logging.DEBUG, min(logging.WARNING - 10 * verbosity, logging.ERROR)))
+
+
+_EXIT_TABLE = "\n".join(f"  {code:<4} {meaning}" for code, meaning in EXIT_CODES)
+
+
+@click.group(cls=GdmeshGroup, context_settings={"help_option_names": ["-h", "--help"]},
+             help="Conforming curved meshes of particle composites, from the exact generalized Delaunay "
+                  "partition of the inclusions.\n\n\b\nExit codes:\n" + _EXIT_TABLE)
 @click.version_option(__version__, "--version", prog_name="gdmesh")
-@click.option("-v", "--verbose", count=True, help="More messages on stderr (-vv for debug).")
-@click.option("-q", "--quiet", count=True, help="Fewer messages on stderr (errors only).")
-def cli(verbose: int, quiet: int):
-    """Conforming curved meshes of particle composites, from the exact
-    generalized Delaunay partition of the inclusions.
-
-    Exit codes: 0 success, 1 the result failed its certificate, 2 bad input.
-    """
-    level = logging.WARNING - 10 * verbose + 10 * quiet
-    handler = logging.StreamHandler(sys.stderr)
+@click.option("-v", "--verbose", count=True, help=_VERBOSITY_HELP["verbose"])
+@click.option("-q", "--quiet", count=True, help=_VERBOSITY_HELP["quiet"])
+@click.pass_context
+def cli(ctx, verbose: int, quiet: int):
+    ctx.meta[VERBOSITY] = verbose - quiet
+    handler = _StderrHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("gdmesh: %(message)s"))
     log.handlers[:] = [handler]
-    log.setLevel(max(logging.DEBUG, min(level, logging.ERROR)))
+    _set_level(verbose - quiet)
     log.propagate = False
 
 
@@ -86,5 +143,31 @@ def release_freed_memory():
 
 
 def main():
+    """The entry point: runs the command line, then ends the process as its fault says
+    (a signal's death for Ctrl-C, SIGTERM and a broken pipe, as other Unix tools end)."""
     _keep_freed_memory()
-    cli(prog_name="gdmesh")
+    signal.signal(signal.SIGTERM, raise_terminated)
+    try:
+        cli.main(prog_name="gdmesh")
+        code = 0
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    try:  # data click.echo left in the buffer: its failure is the run's too
+        sys.stdout.flush()
+    except OSError as exc:
+        fault = fault_of(exc)
+        if fault.signal == 0:
+            fault = Fault(EXIT_OUTPUT, f"error: cannot write standard output: {exc.strerror or exc}")
+        report(fault)
+        code = code or fault.code
+    _end(code)
+
+
+def _end(code: int) -> None:
+    signum = SIGNAL_CODES.get(code)
+    if signum is not None and hasattr(os, "kill"):
+        with contextlib.suppress(OSError):  # bytes left for a reader that went away: dropped, not flushed
+            os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
+        signal.signal(signum, signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
+    sys.exit(code)

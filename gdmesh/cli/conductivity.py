@@ -11,7 +11,7 @@ import click
 import numpy as np
 
 from gdmesh.cli.options import (box_option, input_argument, input_format_option, layers_option, load_inclusions,
-                                max_angle_option, order_option, size_option)
+                                max_angle_option, order_option, print_data, size_option)
 from gdmesh.conductivity import mesh_conductivity
 from gdmesh.errors import InputError
 from gdmesh.generate import achieved_fraction
@@ -69,13 +69,14 @@ def command(input, contrast, order, max_angle, size, layers, as_json, box, input
     res = mesh_conductivity(mesh, inc.box, contrast)
     fraction = achieved_fraction(inc)
     if as_json:
-        click.echo(json.dumps({"effective_conductivity": res.tensor, "cells": res.cells, "dofs": res.dofs,
+        print_data(json.dumps({"effective_conductivity": res.tensor, "cells": res.cells, "dofs": res.dofs,
                                "boundary_conditions": res.boundary_conditions, "contrast": contrast,
                                "order": order, "area_fraction": fraction}))
         return
-    click.echo(f"{inc.source}: {len(inc)} inclusion(s), area fraction {fraction:.6g}, contrast {contrast:g}")
-    click.echo(f"mesh: order {order}, {res.cells} cells, {res.dofs} dofs")
-    click.echo(f"kxx  {res.kxx:.10g}")
-    click.echo(f"kyy  {res.kyy:.10g}")
-    click.echo("kxy  undefined (not determined by these boundary conditions)")
-    click.echo(f"boundary conditions: {res.boundary_conditions}")
+    print_data("\n".join([
+        f"{inc.source}: {len(inc)} inclusion(s), area fraction {fraction:.6g}, contrast {contrast:g}",
+        f"mesh: order {order}, {res.cells} cells, {res.dofs} dofs",
+        f"kxx  {res.kxx:.10g}",
+        f"kyy  {res.kyy:.10g}",
+        "kxy  undefined (not determined by these boundary conditions)",
+        f"boundary conditions: {res.boundary_conditions}"]))

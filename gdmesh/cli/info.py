@@ -9,7 +9,7 @@ import click
 import numpy as np
 from scipy.spatial import cKDTree
 
-from gdmesh.cli.options import box_option, input_argument, input_format_option, load_inclusions
+from gdmesh.cli.options import box_option, input_argument, input_format_option, load_inclusions, print_data
 from gdmesh.geometry.hull import disc_hull
 from gdmesh.inclusions import close_pairs
 
@@ -87,4 +87,4 @@ def command(input, box, input_format, as_json):
     """Summarize an inclusion file: count, domain, area fraction, radii, gaps, contacts."""
     inc, check = load_inclusions(input, box, input_format)
     s = summary(inc, check)
-    click.echo(json.dumps(s, indent=1) if as_json else format_text(s), nl=as_json)
+    print_data(json.dumps(s, indent=1) if as_json else format_text(s).removesuffix("\n"))

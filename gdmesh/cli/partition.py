@@ -10,7 +10,8 @@ from pathlib import Path
 import click
 
 from gdmesh.cli import release_freed_memory
-from gdmesh.cli.options import box_option, input_argument, input_format_option, load_inclusions, output_callback
+from gdmesh.cli.options import (box_option, input_argument, input_format_option, load_inclusions, output_callback,
+                                print_data)
 from gdmesh.partition.build import build_partition
 from gdmesh.io.partition_io import write_partition
 
@@ -63,4 +64,4 @@ def command(input, output, fmt, box, input_format, check):
         if output == "-":
             click.echo(certificate_text(c), err=True, nl=False)
         else:
-            click.echo(json.dumps(c, indent=1, sort_keys=True))
+            print_data(json.dumps(c, indent=1, sort_keys=True))

@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from gdmesh.errors import EXIT_FAILED, GdmeshError, InputError
+from gdmesh.errors import EXIT_JAMMED, GdmeshError, InputError
 from gdmesh.generate.radii import RadiusDistribution, parse_distribution, parse_radius
 from gdmesh.generate.rsa import MAX_ATTEMPTS, rsa as _rsa  # keeps gdmesh.generate.rsa the module
 from gdmesh.inclusions.model import Box, InclusionSet
@@ -34,9 +34,9 @@ MAX_DISCS = 10_000_000
 
 
 class JammedError(GdmeshError):
-    """The method could not place all discs: the packing jammed (exit code 1)."""
+    """The method could not place all discs: the packing jammed (exit code 3)."""
 
-    exit_code = EXIT_FAILED
+    exit_code = EXIT_JAMMED
 
 
 def _streams(seed: int):
