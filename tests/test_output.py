@@ -175,6 +175,14 @@ def test_dev_full_is_an_error_naming_it_and_stays_a_device(tmp_path, name, args,
     assert stat.S_ISCHR(after.st_mode) and after.st_ino == before.st_ino
 
 
+def test_xdmf_to_a_device_is_refused_before_the_work(tmp_path):
+    """Its .h5 goes beside the .xdmf: a device has no folder of its own (/dev/null.h5 in /dev)."""
+    null = char_device(tmp_path, "null", os.devnull)
+    r = run("mesh", UNIT, "-o", null, "--format", "xdmf")
+    assert r.exit_code == EXIT_BAD_INPUT and "give a file name" in r.stderr
+    assert not os.path.exists(null + ".h5") and stat.S_ISCHR(os.stat(null).st_mode)
+
+
 def test_a_unix_socket_gets_the_bytes_and_stays_a_socket(tmp_path, reference):
     path = tmp_path / "sock.msh"
     server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)

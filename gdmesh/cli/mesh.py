@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import stat
 import time
 from pathlib import Path
 
@@ -11,6 +12,7 @@ import numpy as np
 
 from gdmesh.cli.options import (box_option, input_argument, input_format_option, layers_option, load_inclusions,
                                 max_angle_option, order_option, output_callback, require_domain, size_option)
+from gdmesh.io.atomic import output_target
 from gdmesh.io.mesh_io import FORMATS, write_mesh
 from gdmesh.mesh import build_mesh
 from gdmesh.mesh.build import default_max_angle
@@ -56,8 +58,9 @@ def command(input, output, fmt, order, max_angle, cells, size, layers, msh_versi
     kind = fmt or FORMATS.get(Path(output).suffix.lower())
     if kind == "xdmf" and order > 2:
         raise click.BadParameter("XDMF stops at order 2 (use .msh or .vtu for order 3)", param_hint="--order")
-    if kind == "xdmf" and output == "-":
-        raise click.BadParameter("XDMF writes OUT.xdmf and OUT.h5: give a file name", param_hint="-o/--output")
+    if kind == "xdmf" and not _has_a_folder(output):
+        raise click.BadParameter("XDMF writes OUT.xdmf and OUT.h5 beside it: give a file name (or a FIFO)",
+                                 param_hint="-o/--output")
     if kind == "xdmf" and cells == "mixed":
         log.info("mesh: XDMF holds one cell type: triangles only (--cells tri)")
         cells = "tri"
@@ -85,3 +88,10 @@ def command(input, output, fmt, order, max_angle, cells, size, layers, msh_versi
         log.info("mesh: inclusion area %.15g, exact %.15g, relative error %.2g",
                  r["inclusion_area"], r["inclusion_exact"], r["inclusion_error"])
         log.info("mesh: partition %.2f s, mesh %.2f s, write %.2f s", t1 - t0, t2 - t1, t3 - t2)
+
+
+def _has_a_folder(output: str) -> bool:
+    """Whether ``output`` has a directory to put an .h5 beside it: a file or a FIFO, not
+    stdout, a descriptor or a device (-o /dev/null would make /dev/null.h5)."""
+    target = output_target(output)
+    return target.kind == "file" or (target.kind == "stream" and stat.S_ISFIFO(target.st.st_mode))
