@@ -52,9 +52,11 @@ def _json_box(value, where: str) -> Box:
 
 def _disc_from_json(item: dict, where: str):
     """A JSON disc item -> (centre (2,), radius)."""
-    if "center" in item and "centre" in item:
+    centre = item.get("center")
+    if centre is None:
+        centre = item.get("centre")
+    elif "centre" in item:
         raise InputError(f"{where}: give one of \"center\" and \"centre\", not both")
-    centre = item.get("center", item.get("centre"))
     if centre is None:
         raise InputError(f"{where}: a disc needs \"center\": [x, y]")
     if "radius" not in item:
@@ -353,17 +355,18 @@ def _read_json(text: str, source: str) -> InclusionSet:
     centres = np.empty((len(items), 2))
     radii = np.empty(len(items))
     materials = []
-    item_keys = {name: frozenset(JSON_ITEM_KEYS + shape.keys) for name, shape in SHAPES.items()}
+    known = {name: (shape.parse, frozenset(JSON_ITEM_KEYS + shape.keys)) for name, shape in SHAPES.items()}
     for k, item in enumerate(items):
         where = f"{source}: inclusions[{k}]"
         if not isinstance(item, dict):
             raise InputError(f"{where}: expected an object, got {type(item).__name__}")
         shape = item.get("shape", "disc")
-        if not isinstance(shape, str) or shape not in SHAPES:
+        parse, keys = known.get(shape, (None, None)) if isinstance(shape, str) else (None, None)
+        if parse is None:
             raise InputError(f"{where}: " + unknown_name("shape", str(shape), SHAPES))
-        if not item_keys[shape].issuperset(item):
+        if not keys.issuperset(item):
             _known_keys(item, JSON_ITEM_KEYS + SHAPES[shape].keys, where, f" for a {shape}")
-        centres[k], radii[k] = SHAPES[shape].parse(item, where)
+        centres[k], radii[k] = parse(item, where)
         material = item.get("material", DEFAULT_MATERIAL)
         if not isinstance(material, str) or not material:
             raise InputError(f"{where}.material: expected a non-empty string")
