@@ -298,7 +298,7 @@ def test_a_read_only_file_is_refused_and_kept(tmp_path):
 
 
 def gdmesh(*args, **kwargs):
-    return subprocess.run([sys.executable, "-m", "gdmesh", *map(str, args)], capture_output=False, **kwargs)
+    return subprocess.run([sys.executable, "-m", "gdmesh", *map(str, args)], timeout=600, **kwargs)
 
 
 def test_dev_stdout_is_the_descriptor_and_appends_under_append(tmp_path, reference):
@@ -308,8 +308,17 @@ def test_dev_stdout_is_the_descriptor_and_appends_under_append(tmp_path, referen
         r = gdmesh("mesh", UNIT, "-o", "/dev/stdout", "--format", "msh", stdout=out, stderr=subprocess.PIPE)
     assert r.returncode == 0, r.stderr
     assert log.read_bytes() == b"HEAD\n" + reference["mesh-msh"]
+    with open(log, "ab") as out:  # (the NPZ too: written forward into the descriptor, not reopened)
+        r = gdmesh("partition", UNIT, "-o", "/dev/stdout", "--format", "npz", stdout=out, stderr=subprocess.PIPE)
+    assert r.returncode == 0, r.stderr
+    assert log.read_bytes() == b"HEAD\n" + reference["mesh-msh"] + reference["partition-npz"]
     r = gdmesh("mesh", UNIT, "-o", "/dev/stdout", "--format", "msh", stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     assert r.returncode == 0 and r.stdout == reference["mesh-msh"]
+
+
+def test_a_closed_descriptor_is_refused_before_the_work():
+    r = gdmesh("mesh", UNIT, "-o", "/dev/fd/9", "--format", "msh", capture_output=True)
+    assert r.returncode == EXIT_BAD_INPUT and b"Bad file descriptor" in r.stderr and b"Traceback" not in r.stderr
 
 
 @pytest.mark.skipif(not os.path.isdir("/proc/self/fd"), reason="no /proc/self/fd here")

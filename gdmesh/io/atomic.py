@@ -61,6 +61,10 @@ def output_target(path: str) -> OutputTarget:
         return OutputTarget(path, "stdout")
     fd = _own_descriptor(path)
     if fd is not None:
+        try:
+            os.fstat(fd)
+        except OSError as exc:
+            raise InputError(f"{path}: cannot write ({_reason(exc)})") from None
         return OutputTarget(path, "fd", fd=fd)
     try:
         st = os.stat(path)

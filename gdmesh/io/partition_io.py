@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from gdmesh.geometry.sites import SIDE_NAMES
-from gdmesh.io.atomic import atomic_output, atomic_path
+from gdmesh.io.atomic import atomic_output, atomic_path, output_target
 from gdmesh.io.npz import write_npz, write_npz_stream
 
 ARRAYS = ("triangle_sites", "triangle_points", "triangle_center", "triangle_radius", "triangle_split",
@@ -60,7 +60,7 @@ def write_partition(part, path: str, fmt: str | None = None, materials=None) -> 
     fmt = (fmt or Path(path).suffix.lstrip(".") or "json").lower()
     if fmt not in ("npz", "json"):
         raise ValueError(f"unknown partition format {fmt!r} (use .json or .npz)")
-    if fmt == "npz" and path != "-":
+    if fmt == "npz" and output_target(path).kind == "file":  # (O_DIRECT wants a file of its own)
         with atomic_path(path) as tmp:
             write_npz(tmp, partition_arrays(part, materials))
         return
