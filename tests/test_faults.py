@@ -39,6 +39,7 @@ UNIT = SAMPLES / "unit_cell.csv"
 FIG1 = SAMPLES / "fig1_700.csv"
 BIMODAL = SAMPLES / "fig4_bimodal.json"
 linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="Linux's /proc and limits")
+needs_dev_full = pytest.mark.skipif(not os.path.exists("/dev/full"), reason="no /dev/full here")
 
 
 def gdmesh(*args, inject: str = "", **kwargs) -> subprocess.CompletedProcess:
@@ -171,6 +172,7 @@ def test_a_broken_pipe_is_141_in_the_shell():
     ["plot", UNIT, "--dpi", "20", "-o", "-", "--format", "png"], ["conductivity", UNIT, "--contrast", "10"],
     ["generate", "-n", "5", "--radius", "0.03", "--box", "0,0,1,1", "--seed", "1", "-o", "-"],
 ], ids=lambda a: "-".join(str(x) for x in a[:2] if not str(x).startswith("/")))
+@needs_dev_full
 def test_stdout_on_a_full_disk_is_one_line_exit_4(args):
     with open("/dev/full", "wb") as full:
         r = gdmesh(*args, stdout=full, stderr=subprocess.PIPE)
@@ -178,6 +180,7 @@ def test_stdout_on_a_full_disk_is_one_line_exit_4(args):
     assert one_line(r.stderr) == "gdmesh: error: cannot write standard output: No space left on device\n"
 
 
+@needs_dev_full
 def test_the_certificate_on_a_full_stdout_is_exit_4(tmp_path):
     with open("/dev/full", "wb") as full:
         r = gdmesh("partition", UNIT, "--check", "-o", tmp_path / "p.npz", stdout=full, stderr=subprocess.PIPE)

@@ -126,6 +126,8 @@ def char_device(tmp_path: Path, name: str, real: str) -> str:
     """A character device like ``real`` (/dev/null, /dev/full): as root a private node of its
     numbers (a regression then replaces only that), else the machine's own (which a user other
     than root cannot replace)."""
+    if not os.path.exists(real):
+        pytest.skip(f"no {real} here")
     if os.geteuid() != 0:
         return real
     node = tmp_path / name
