@@ -323,6 +323,7 @@ def check_structure(p, centres, radii, box, interior_samples=3, tol=1e-9, certif
     coordinates' magnitude. Areas are integrated about the input's corner.
     certified: the partition's own certificate must say ok.
     """
+    p = p.in_world()  # (checked against the input as given)
     centres = np.asarray(centres, float).reshape(-1, 2)
     radii = np.asarray(radii, float)
     n = len(radii)
@@ -923,7 +924,7 @@ def _same_partition(p, q):
     of its discs' walks, whose candidate lists differ)."""
     for f in dataclasses.fields(p):
         a, b = getattr(p, f.name), getattr(q, f.name)
-        if f.name in ("sites", "certificate"):
+        if f.name in ("sites", "certificate", "frame"):
             continue
         if a.dtype.kind == "f":
             # far hull circles (t ~ 1e2 x the input) are computed by other candidate sets: relative round-off

@@ -825,7 +825,7 @@ def _transformed(kind, case, mode, certified):
         box2 = None if box is None else Box(box.x0 * f, box.y0 * f, box.x1 * f, box.y1 * f)
         tol = 1e-12
     p = build_partition(c, r, box)
-    q = build_partition(c2, r2, box2, check=certified)
+    q = build_partition(c2, r2, box2, check=certified).in_world()
     check_structure(q, c2, r2, box2, certified=certified)
     assert _combinatorics(p) == _combinatorics(q)
     # same geometry, transformed (the order of the output may follow labels only)

@@ -66,7 +66,7 @@ def command(input, contrast, order, max_angle, size, layers, as_json, box, input
     t1 = time.perf_counter()
     log.info("conductivity: partition and mesh %.2f s (order %d, max angle %g deg, %d layer(s))", t1 - t0,
              order, deg, mesh.stats["layers"])
-    res = mesh_conductivity(mesh, inc.box, contrast)
+    res = mesh_conductivity(mesh, part.sites.box, contrast)  # (in the frame, as the mesh)
     fraction = achieved_fraction(inc)
     if as_json:
         click.echo(json.dumps({"effective_conductivity": res.tensor, "cells": res.cells, "dofs": res.dofs,

@@ -10,6 +10,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from gdmesh.cli.options import box_option, input_argument, input_format_option, load_inclusions
+from gdmesh.geometry.frame import Frame
 from gdmesh.geometry.hull import disc_hull
 from gdmesh.inclusions import close_pairs
 
@@ -33,19 +34,25 @@ def smallest_gap(centres, radii):
 
 
 def summary(inc, check) -> dict:
-    area = float(np.sum(math.pi * inc.radii**2))
+    # lengths and areas in coordinates local to the data (no squares that under- or overflow)
+    frame = Frame.of_discs(inc.centres, inc.radii, inc.box)
+    c, r = frame.to_local(inc.centres), inc.radii / frame.unit
+    area = float(np.sum(math.pi * r**2))
     if inc.box is not None:
-        domain = {"kind": "box", "box": inc.box.as_list(), "area": inc.box.area}
+        local = frame.box_to_local(inc.box).area
+        domain = {"kind": "box", "box": inc.box.as_list(), "area": local * frame.unit ** 2}
     else:
-        hull = disc_hull(inc.centres, inc.radii)
-        domain = {"kind": "hull", "area": hull.area(inc.centres, inc.radii), "hull_arcs": int(len(hull.sites))}
-    gap = smallest_gap(inc.centres, inc.radii)
+        hull = disc_hull(c, r)
+        local = hull.area(c, r)
+        domain = {"kind": "hull", "area": local * frame.unit ** 2, "hull_arcs": int(len(hull.sites))}
+    gap = smallest_gap(c, r)
+    gap = gap and (gap[0] * frame.unit, *gap[1:])
     counts = np.bincount(inc.material_ids, minlength=len(inc.material_names))
     return {
         "source": inc.source,
         "inclusions": len(inc),
         "domain": domain,
-        "area_fraction": area / domain["area"],
+        "area_fraction": area / local,
         "radius": {"min": float(inc.radii.min()), "max": float(inc.radii.max())},
         "smallest_gap": None if gap is None else {"gap": gap[0], "pair": [gap[1], gap[2]]},
         "touching_pairs": check.touching_pairs.tolist(),

@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 import click
+import numpy as np
 
 from gdmesh.cli.options import (box_callback, box_option, input_argument, input_format_option, load_inclusions, output_callback,
                                 require_domain)
@@ -86,6 +87,8 @@ def command(input, output, fmt, voronoi, with_mesh, order, labels, dpi, window, 
         mesh = build_mesh(part, order=order or 2, material_ids=inc.material_ids,
                           material_names=inc.material_names)
     t2 = time.perf_counter()
+    if window is not None:  # (the picture is drawn in the partition's frame: no axes show its numbers)
+        window = tuple(part.frame.to_local(np.reshape(window, (2, 2))).reshape(-1).tolist())
     fig = draw.render(part, voronoi=voronoi, mesh=mesh, labels=labels, dpi=dpi, limits=window)
     with atomic_output(output, binary=True) as f:
         draw.save(fig, f, kind)

@@ -26,6 +26,14 @@ class Box:
     def size(self) -> float:
         return max(self.x1 - self.x0, self.y1 - self.y0)
 
+    @property
+    def lower(self) -> tuple[float, float]:
+        return (self.x0, self.y0)
+
+    @property
+    def upper(self) -> tuple[float, float]:
+        return (self.x1, self.y1)
+
     def as_list(self) -> list[list[float]]:
         return [[self.x0, self.y0], [self.x1, self.y1]]
 

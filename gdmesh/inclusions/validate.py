@@ -14,6 +14,7 @@ import numpy as np
 from numba import njit
 
 from gdmesh.errors import InputError
+from gdmesh.geometry.frame import Frame
 from gdmesh.geometry.grid import bucket_grid, grid_balls, window
 from gdmesh.inclusions.model import Box, InclusionSet
 
@@ -163,11 +164,14 @@ def validate(inc: InclusionSet) -> Validation:
     bad = np.flatnonzero(r <= 0)
     if len(bad):
         raise InputError(f"{inc.locate(int(bad[0]))}: radius must be > 0 (got {r[bad[0]]:g})")
+    if inc.box is not None:
+        validate_box(inc.box, inc.box_where or f"{inc.source}: box")
+    # gaps in coordinates local to the data: squared distances of 1e-200 or 1e154 would not be doubles
+    frame = Frame.of_discs(c, r, inc.box, where=inc.source)
     scale = coordinate_scale(c, r)
     touching_box = np.empty(0, np.int64)
     if inc.box is not None:
         b = inc.box
-        validate_box(b, inc.box_where or f"{inc.source}: box")
         tol = gap_tolerance(r, scale)
         # gaps to the four sides, in the site order bottom, right, top, left
         side_gap = np.stack([c[:, 1] - r - b.y0, b.x1 - c[:, 0] - r, b.y1 - c[:, 1] - r, c[:, 0] - r - b.x0], axis=1)
@@ -177,6 +181,7 @@ def validate(inc: InclusionSet) -> Validation:
             raise InputError(f"{inc.locate(i)}: the disc (centre {c[i, 0]:g},{c[i, 1]:g}, radius {r[i]:g}) "
                              f"leaves the box [{b.x0:g},{b.x1:g}]x[{b.y0:g},{b.y1:g}]")
         touching_box = np.flatnonzero((side_gap <= tol[:, None]).any(axis=1))
+    c, r, scale = frame.to_local(c), r / frame.unit, scale / frame.unit
     pairs, gaps = close_pairs(c, r, max_gap=float(gap_tolerance(2 * r.max(), scale)))
     tol = gap_tolerance(r[pairs].sum(axis=1), scale)
     overlap = gaps < -tol
@@ -184,5 +189,5 @@ def validate(inc: InclusionSet) -> Validation:
         k = int(np.flatnonzero(overlap)[np.argmin(gaps[overlap])])
         i, j = pairs[k]
         raise InputError(f"{inc.locate(int(i))} and {inc.locate(int(j)).split(': ')[-1]}: inclusions {i} and {j} "
-                         f"overlap by {-gaps[k]:.6g}")
+                         f"overlap by {-gaps[k] * frame.unit:.6g}")
     return Validation(touching_pairs=pairs[gaps <= tol], touching_box=touching_box)

@@ -68,7 +68,7 @@ def msh_parts(mesh, version: str = "4.1"):
     if version not in ("4.1", "2.2"):
         raise ValueError("msh version must be 4.1 or 2.2")
     p = mesh.order
-    nodes = mesh.nodes
+    nodes = mesh.world_nodes()
     n = len(nodes)
     phys = sorted(mesh.physical.items(), key=lambda kv: kv[1][1])
     used2 = sorted({int(x) for b in mesh.blocks for x in np.unique(b.material)})
@@ -159,7 +159,7 @@ def vtu_parts(mesh):
         body = table(np.asarray(values, np.float64 if typ.startswith("Float") else np.int64))
         return [f'<DataArray type="{typ}" Name="{name}"{attr} format="ascii">'.encode(), body, b"</DataArray>"]
 
-    pts = np.concatenate([mesh.nodes, np.zeros((n, 1))], axis=1)
+    pts = np.concatenate([mesh.world_nodes(), np.zeros((n, 1))], axis=1)
     lines = [
         '<?xml version="1.0"?>',
         '<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian" header_type="UInt64">',
@@ -191,7 +191,7 @@ def xdmf_arrays(mesh) -> dict:
     blocks = [b for b in mesh.blocks if len(b.conn)]
     if len(blocks) != 1:
         raise ValueError("XDMF holds one cell type: build the mesh with cells='tri'")
-    out = {"geometry": np.ascontiguousarray(mesh.nodes, dtype=np.float64),
+    out = {"geometry": np.ascontiguousarray(mesh.world_nodes(), dtype=np.float64),
            "topology": np.ascontiguousarray(blocks[0].conn, dtype=np.int64)}
     for name in CELL_DATA:
         out[name] = np.concatenate([getattr(b, name) for b in blocks]).astype(np.int32)

@@ -21,7 +21,8 @@ ARRAYS = ("triangle_sites", "triangle_points", "triangle_center", "triangle_radi
 
 
 def partition_arrays(part, materials=None) -> dict:
-    """Every array of the partition file, by name."""
+    """Every array of the partition file, by name, in the input's coordinates."""
+    part = part.in_world()
     s = part.sites
     out = {"site_centres": s.centres, "site_radii": s.radii, "side_segments": s.side_segments()}
     if materials is not None:
@@ -35,6 +36,7 @@ def partition_arrays(part, materials=None) -> dict:
 
 
 def partition_document(part, materials=None) -> dict:
+    part = part.in_world()
     s = part.sites
     sites = [{"shape": "disc", "center": c, "radius": r} for c, r in zip(s.centres.tolist(), s.radii.tolist())]
     if materials is not None:

@@ -77,6 +77,7 @@ from gdmesh.elements.maps import channel_map, triangle_map
 from gdmesh.errors import GdmeshError, InputError
 from gdmesh.inclusions.validate import coordinate_scale, gap_tolerance
 from gdmesh.geometry.bisector import channel_points
+from gdmesh.geometry.frame import Frame
 from gdmesh.geometry.sites import SIDE_NAMES
 from gdmesh.mesh.quality import edge_columns, jacobian_range, triangles_certainly_valid
 from gdmesh.mesh.reference import EDGES, n_interior, reference_nodes
@@ -102,12 +103,17 @@ class CellBlock:
 
 @dataclass
 class Mesh:
-    nodes: np.ndarray  # (n, 2)
+    nodes: np.ndarray  # (n, 2), in the partition's frame (world_nodes() in the input's coordinates)
     order: int
     blocks: list
     lines: dict  # side name (or "boundary", hull mode) -> (m, order + 1) node ids, Gmsh line order, counterclockwise
     physical: dict  # name -> (dim, id), in id order
     stats: dict = field(default_factory=dict)
+    frame: Frame = field(default_factory=Frame.identity)
+
+    def world_nodes(self) -> np.ndarray:
+        """The nodes in the input's coordinates (what the files hold)."""
+        return self.frame.to_world(self.nodes)
 
     @property
     def n_cells(self) -> int:
@@ -876,6 +882,7 @@ def _number(part, groups, n_vert, order, material_ids, material_names, box_corne
         coords[conn.reshape(-1)] = xy.reshape(-1, 2)
     if np.isnan(coords).any():
         raise MeshError("internal: a node without coordinates")
+    coords = part.frame.snap(coords)  # the cells as the files will hold them, which every check judges
 
     # --- physical groups and cell data
     names = list(material_names)
@@ -898,7 +905,7 @@ def _number(part, groups, n_vert, order, material_ids, material_names, box_corne
     # --- boundary lines: edges of one cell only, on the box sides
     once = edge_count[edge_id] == 1
     lines = _boundary_lines(conns, groups, pairs, once, coords, box_corners, p, part.sites.scale, n_open)
-    mesh = Mesh(coords, order, blocks, lines, physical, stats)
+    mesh = Mesh(coords, order, blocks, lines, physical, stats, part.frame)
     mesh.stats.update(nodes=len(coords), cells=mesh.n_cells, edges=int(n_edge))
     return mesh
 

@@ -195,7 +195,8 @@ def mesh_report(mesh, part=None) -> dict:
         bad += int(np.sum(lo <= 0))
         if len(lo):
             ratio = min(ratio, float((lo / hi).min()))
-    out = {"nodes": int(len(mesh.nodes)), "cells": cells, "area": area, "inclusion_area": inclusion,
+    unit2 = mesh.frame.unit ** 2  # areas in the input's units
+    out = {"nodes": int(len(mesh.nodes)), "cells": cells, "area": area * unit2, "inclusion_area": inclusion * unit2,
            "jacobian_ratio_min": ratio, "not_positive": bad}
     if part is not None:
         box = part.sites.box
@@ -207,10 +208,10 @@ def mesh_report(mesh, part=None) -> dict:
             c, r = part.sites.centres, part.sites.radii
             domain, kind = disc_hull(c, r).area(c, r), "hull"
         exact = float(np.pi * np.sum(part.sites.radii ** 2))
-        out.update(domain=kind, domain_area=domain, area_error=abs(area - domain) / domain, inclusion_exact=exact,
-                   inclusion_error=abs(inclusion - exact) / exact if exact else 0.0)
+        out.update(domain=kind, domain_area=domain * unit2, area_error=abs(area - domain) / domain,
+                   inclusion_exact=exact * unit2, inclusion_error=abs(inclusion - exact) / exact if exact else 0.0)
         if box is not None:
-            out["box_area"] = box.area
+            out["box_area"] = box.area * unit2
     return out
 
 

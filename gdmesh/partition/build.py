@@ -24,6 +24,7 @@ from numba import njit
 
 from gdmesh.cores import cores, on_cores, row_spans
 from gdmesh.errors import CertificateError, InputError
+from gdmesh.geometry.frame import Frame
 from gdmesh.geometry.grid import cell_of, window
 from gdmesh.geometry.hull import disc_hull
 from gdmesh.geometry.sites import Sites, spatial_order
@@ -43,12 +44,17 @@ def build_partition(centres, radii, box=None, check: bool = True) -> Partition:
     The work runs on the discs in a space-filling-curve order (neighbours close
     in memory, as CGAL's spatial sort does); the result refers to the input order.
     With ``check``, the result is certified (certify) or refused (CertificateError).
+    Its coordinates are local to the data: ``part.frame`` maps them back.
     """
     n_sites = len(np.reshape(radii, -1)) + (4 if box is not None else 0)
     if n_sites > MAX_SITES:
         raise InputError(f"{n_sites} sites: the partition handles at most {MAX_SITES} (its triangle keys "
                          "are 64-bit integers of three site numbers)")
     centres, radii = np.asarray(centres, float).reshape(-1, 2), np.asarray(radii, float).reshape(-1)
+    # in coordinates local to the data (gdmesh.geometry.frame): the same combinatorics whatever
+    # the units and the origin, no squares that overflow or underflow
+    frame = Frame.of_discs(centres, radii, box)
+    centres, radii, box = frame.to_local(centres), radii / frame.unit, frame.box_to_local(box)
     order = spatial_order(centres)
     sites = Sites.build(centres[order], radii[order], box)
     label = np.concatenate([order, len(radii) + np.arange(len(sites.offsets))])  # internal -> input site
@@ -64,11 +70,11 @@ def build_partition(centres, radii, box=None, check: bool = True) -> Partition:
     if check:
         # before the relabelling, which frees the partition's arrays as it goes (peak memory:
         # a fresh page costs this machine more than the sort that fills it)
-        certificate = certify(part, hull, consistent)
+        certificate = certify(part, hull, consistent, area_unit=frame.unit ** 2)
         if not certificate["ok"]:
             raise CertificateError("the partition failed its certificate: " + certificate["failures"][0])
     out = _relabel(part, label, Sites.build(centres, radii, box))
-    out.certificate = certificate
+    out.certificate, out.frame = certificate, frame
     return out
 
 

@@ -159,7 +159,9 @@ def domain_area(part, hull) -> float:
     return s.box.area if s.box is not None else hull.area(s.centres, s.radii)
 
 
-def certify(part, hull, consistent: bool) -> dict:
+def certify(part, hull, consistent: bool, area_unit: float = 1.0) -> dict:
+    """The certificate of ``part``; its areas are reported times ``area_unit`` (the frame's
+    unit squared: in the input's units)."""
     failures = []
     V, E, T = part.n_sites, part.n_channels, part.n_triangles
     h = int(np.sum(part.channel_triangles < 0))
@@ -178,7 +180,7 @@ def certify(part, hull, consistent: bool) -> dict:
     dom = domain_area(part, hull)
     rel = abs(total - dom) / dom
     if rel > AREA_RTOL:
-        failures.append(f"areas: the elements cover {total:.12g}, the domain is {dom:.12g}")
+        failures.append(f"areas: the elements cover {total * area_unit:.12g}, the domain is {dom * area_unit:.12g}")
     if np.any(ch_area < -AREA_RTOL * dom) or np.any(tri_area < -AREA_RTOL * dom):
         failures.append("an element has negative area")
     if not consistent:
@@ -192,6 +194,6 @@ def certify(part, hull, consistent: bool) -> dict:
         "euler": {"V-E+T": V - E + T, "3T+h": 3 * T + h, "2E": 2 * E},
         "empty_circles": {"worst_violation": worst, "tolerance": EMPTY_RTOL,
                           "note": "max (t - nearest site distance) / input size"},
-        "area": {"domain": dom, "elements": total, "relative_error": rel},
+        "area": {"domain": dom * area_unit, "elements": total * area_unit, "relative_error": rel},
         "co_circular_splits": int(len(part.split_sites_indptr) - 1),
     }

@@ -21,15 +21,19 @@ split_sites_indptr, split_sites: the sites of each co-circular polygon, CCW,
                               fanned from its smallest site index
 The channel map is J(s, lam) = (1 - lam) proj_a(x(s)) + lam proj_b(x(s)),
 see gdmesh.elements.maps.
+All coordinates (sites, points, centres, radii, box-side parameters) are local to
+the data: ``frame`` maps them back to the input's (gdmesh.geometry.frame; the
+identity for data of ordinary size near the origin). Angles are the same in both.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numba import njit
 
+from gdmesh.geometry.frame import Frame
 from gdmesh.geometry.sites import Sites
 
 
@@ -51,6 +55,23 @@ class Partition:
     split_sites_indptr: np.ndarray
     split_sites: np.ndarray
     certificate: dict = field(default_factory=dict)
+    frame: Frame = field(default_factory=Frame.identity)
+
+    def in_world(self) -> "Partition":
+        """This partition in the input's coordinates (itself where the frame is the identity): for
+        output and inspection; geometry is computed in the frame."""
+        f = self.frame
+        if f.is_identity:
+            return self
+        s = self.sites
+        sites = Sites.build(f.to_world(s.centres), s.radii * f.unit, f.box_to_world(s.box))
+        rng = self.channel_range.copy()
+        on = np.flatnonzero(self.channel_sites[:, 0] >= s.n_discs)  # on a box side, s = tau . p
+        nrm = s.normals[self.channel_sites[on, 0] - s.n_discs]
+        rng[on] = f.parameter_to_world(rng[on], np.stack([-nrm[:, 1], nrm[:, 0]], axis=1))
+        return replace(self, sites=sites, triangle_points=f.to_world(self.triangle_points),
+                       triangle_center=f.to_world(self.triangle_center), triangle_radius=self.triangle_radius * f.unit,
+                       channel_range=rng, channel_corners=f.to_world(self.channel_corners), frame=Frame.identity())
 
     @property
     def triangle_neighbors(self) -> np.ndarray:
