@@ -84,8 +84,8 @@ def test_a_failed_certificate_is_exit_1_and_writes_nothing(tmp_path):
     inject = """
         import gdmesh.partition.build as build
         real = build.certify
-        def certify(*args):
-            c = real(*args)
+        def certify(*args, **kwargs):
+            c = real(*args, **kwargs)
             return {**c, "ok": False, "failures": ["an injected failure"]}
         build.certify = certify
     """
